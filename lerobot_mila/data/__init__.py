@@ -1,0 +1,1 @@
+"""Demonstrations: the scripted demonstrator, dataset collection and hub helpers."""

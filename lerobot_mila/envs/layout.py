@@ -1,0 +1,57 @@
+"""Random, non-overlapping placement of object, basket and marker within the arm's reach."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from lerobot_mila.envs.objects import ObjectSpec
+from lerobot_mila.envs.scene import BASKET_OUTER_HALF, MARKER_HALF
+
+OBJECT_REGION = np.array([[0.32, -0.26], [0.60, 0.26]])
+BASKET_REGION = np.array([[0.36, -0.22], [0.58, 0.22]])
+MARKER_REGION = np.array([[0.34, -0.27], [0.64, 0.27]])
+PUSH_DISTANCE = (0.11, 0.18)  # basket centre to marker centre
+PUSHER_REGION = np.array([[0.27, -0.33], [0.68, 0.33]])  # where the hand must stand to push
+PUSHER_CLEARANCE = 0.04  # from the basket wall to the pinch point at the start of a push
+MAX_TRIES = 10_000
+
+
+@dataclass(frozen=True)
+class Layout:
+    object_xy: np.ndarray
+    basket_xy: np.ndarray
+    marker_xy: np.ndarray
+
+    @property
+    def push_direction(self) -> np.ndarray:
+        d = self.marker_xy - self.basket_xy
+        return d / np.linalg.norm(d)
+
+
+def _inside(point: np.ndarray, region: np.ndarray) -> bool:
+    return bool(np.all(point >= region[0]) and np.all(point <= region[1]))
+
+
+def sample_layout(rng: np.random.Generator, obj: ObjectSpec) -> Layout:
+    """Rejection sampling with the episode's generator: the same seed gives the same layout."""
+    for _ in range(MAX_TRIES):
+        basket = rng.uniform(BASKET_REGION[0], BASKET_REGION[1])
+        angle = rng.uniform(0, 2 * np.pi)
+        direction = np.array([np.cos(angle), np.sin(angle)])
+        marker = basket + rng.uniform(*PUSH_DISTANCE) * direction
+        pusher = basket - direction * (BASKET_OUTER_HALF * np.sqrt(2) + PUSHER_CLEARANCE)
+        obj_xy = rng.uniform(OBJECT_REGION[0], OBJECT_REGION[1])
+        if not (_inside(marker, MARKER_REGION) and _inside(pusher, PUSHER_REGION)):
+            continue
+        # The object must not touch the basket, and there must be room for the open gripper.
+        if np.max(np.abs(obj_xy - basket)) < BASKET_OUTER_HALF + obj.half_width + 0.06:
+            continue
+        # Keep the object off the marker and out of the basket's push path, so each is seen apart.
+        if np.linalg.norm(obj_xy - marker) < MARKER_HALF + obj.half_width + 0.03:
+            continue
+        if np.linalg.norm(obj_xy - pusher) < 0.06:
+            continue
+        return Layout(object_xy=obj_xy, basket_xy=basket, marker_xy=marker)
+    raise RuntimeError("could not place object, basket and marker without overlap; the regions are too small")

@@ -1,0 +1,223 @@
+"""The Panda benchmark env: gym protocol, determinism, the expert, disturbances, LeRobot, bad input."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+from lerobot_mila.data.rollout import run_expert_episode
+from lerobot_mila.envs import VARIANTS, WORKSPACE, MilaPandaEnv, MilaPandaEnvConfig, gym_id_for
+from lerobot_mila.envs.disturbances import OcclusionPass, Push
+from lerobot_mila.envs.objects import ObjectSetError, load_object_set
+
+SMALL = dict(image_height=64, image_width=64)
+
+
+@pytest.fixture(scope="module")
+def clean_env():
+    env = MilaPandaEnv(task="clean", **SMALL)
+    yield env
+    env.close()
+
+
+def test_gymnasium_env_checker_passes():
+    env = gym.make(gym_id_for("occlusion_perturbation"), **SMALL)
+    check_env(env.unwrapped, skip_render_check=False)
+    env.close()
+
+
+def test_observation_layout(clean_env):
+    obs, info = clean_env.reset(seed=3)
+    assert obs["pixels"]["top"].shape == (64, 64, 3) and obs["pixels"]["top"].dtype == np.uint8
+    assert obs["agent_pos"].shape == (11,) and obs["agent_pos"].dtype == np.float32
+    # the end-effector part of agent_pos is the pinch point the action targets
+    np.testing.assert_allclose(obs["agent_pos"][8:], clean_env.ee_pos, atol=1e-6)
+    assert obs["agent_pos"][7] < 0.05  # starts with the gripper open
+    assert set(info) >= {"is_success", "stage", "grasped", "in_basket", "basket_on_marker", "misplaced"}
+    assert clean_env.object.name in clean_env.task_description
+    assert np.array_equal(clean_env.render(), obs["pixels"]["top"])
+
+
+def test_same_seed_gives_the_same_episode_bit_for_bit():
+    runs = []
+    for _ in range(2):
+        env = MilaPandaEnv(task="occlusion_perturbation", **SMALL)
+        obs, _ = env.reset(seed=11)
+        frames, states = [obs["pixels"]["top"]], [obs["agent_pos"]]
+        for t in range(25):
+            obs, *_ = env.step(np.array([0.45, 0.05 * np.sin(t / 4), 0.15, t > 12], dtype=np.float32))
+            frames.append(obs["pixels"]["top"])
+            states.append(obs["agent_pos"])
+        runs.append((np.stack(frames), np.stack(states), env.data.qpos.copy()))
+        env.close()
+    for a, b in zip(runs[0], runs[1]):
+        assert np.array_equal(a, b)
+    other = MilaPandaEnv(task="occlusion_perturbation", **SMALL)
+    obs, _ = other.reset(seed=12)
+    assert not np.array_equal(obs["pixels"]["top"], runs[0][0][0])
+    other.close()
+
+
+def test_layout_is_shared_across_variants_for_a_seed():
+    layouts = []
+    for variant in ("clean", "perturbation"):
+        env = MilaPandaEnv(task=variant, **SMALL)
+        env.reset(seed=5)
+        layouts.append((env.object.name, env.layout.object_xy, env.layout.basket_xy, env.layout.marker_xy))
+        env.close()
+    assert layouts[0][0] == layouts[1][0]
+    for a, b in zip(layouts[0][1:], layouts[1][1:]):
+        assert np.array_equal(a, b)
+
+
+@pytest.mark.parametrize("variant", VARIANTS)
+def test_expert_solves_each_variant(variant):
+    env = MilaPandaEnv(task=variant, **SMALL)
+    results = [run_expert_episode(env, seed=seed) for seed in (0, 1)]
+    env.close()
+    for r in results:
+        assert r.success, f"{variant}: expert failed on {r.object_name} ({r.failure_reason})"
+        if "perturbation" not in variant:  # a push may knock the object out of the hand
+            assert not r.misplaced
+        # the privileged stage went through reach, place and push in order, ending done
+        assert r.stages[0] == 0 and r.stages[-1] == 3
+        assert np.all(np.diff(r.stages) >= 0) or variant != "clean"
+        assert len(r) < env.episode_length
+
+
+def test_occlusion_hides_a_measurable_share_of_the_view():
+    env = MilaPandaEnv(task="occlusion", occlusion=dict(rate_per_min=0.0), **SMALL)
+    env.reset(seed=2)
+    clear = env.render().copy()
+    shares = {}
+    for coverage in (0.2, 1.0):
+        height = 0.30 + coverage * (1.15 - 0.10 - 0.30)
+        env._occlusion.passes = [
+            OcclusionPass(start=0.0, enter=np.array([1.3, 0.0, height]), dwell=np.array([0.45, 0.0, height]), yaw=np.pi, duration=5.0)
+        ]
+        env.data.time = 1.0  # in the middle of the pass
+        frame = env._render_top()
+        shares[coverage] = float(np.mean(np.abs(frame.astype(int) - clear.astype(int)).max(axis=-1) > 30))
+    env.close()
+    assert 0.05 < shares[0.2] < shares[1.0]
+    assert shares[1.0] > 0.95  # at full coverage the forearm fills the image
+
+
+def test_occlusion_schedule_produces_passes_that_the_camera_sees():
+    env = MilaPandaEnv(task="occlusion", **SMALL)
+    env.reset(seed=0)
+    assert env._occlusion.passes, "the default rate should give at least one pass in 30 s"
+    seen = 0
+    for _ in range(120):
+        env.step(np.array([0.4, 0.0, 0.25, 0.0], dtype=np.float32))
+        seen += env.occluder_visible
+    env.close()
+    assert seen > 5
+
+
+def test_a_push_displaces_the_end_effector_5_to_15_cm():
+    env = MilaPandaEnv(task="perturbation", perturbation=dict(rate_per_min=0.0), **SMALL)
+    displacements = []
+    for k, wanted in enumerate((0.05, 0.10, 0.15)):
+        env.reset(seed=k)
+        angle = 2.0 * k
+        env._pushes.pushes = [Push(start=0.55, direction=np.array([np.cos(angle), np.sin(angle), 0.0]), displacement=wanted)]
+        hold = np.array([0.45, 0.0, 0.2, 0.0], dtype=np.float32)
+        for _ in range(5):
+            env.step(hold)
+        origin, moved = env.ee_pos.copy(), 0.0
+        for _ in range(15):
+            env.step(hold)
+            moved = max(moved, float(np.linalg.norm((env.ee_pos - origin)[:2])))
+        displacements.append(moved)
+        # and the controller brings it back
+        assert np.linalg.norm(env.ee_pos - hold[:3]) < 0.01
+    env.close()
+    for wanted, moved in zip((0.05, 0.10, 0.15), displacements):
+        assert 0.05 <= moved <= wanted + 0.03, displacements
+
+
+def test_actions_are_clipped_to_the_workspace(clean_env):
+    clean_env.reset(seed=0)
+    for _ in range(15):
+        clean_env.step(np.array([2.0, -2.0, -1.0, 3.0], dtype=np.float32))
+    np.testing.assert_allclose(clean_env._target, [WORKSPACE[1][0], WORKSPACE[0][1], WORKSPACE[0][2]])
+    assert clean_env._gripper_cmd == 1.0
+
+
+@pytest.mark.parametrize(
+    "action, message",
+    [
+        (np.zeros(3), "shape"),
+        (np.zeros((1, 4)), "shape"),
+        (np.array([0.4, np.nan, 0.2, 0.0]), "NaN or infinity"),
+        (np.array([0.4, 0.0, np.inf, 0.0]), "NaN or infinity"),
+    ],
+)
+def test_bad_actions_raise_clear_errors(clean_env, action, message):
+    clean_env.reset(seed=0)
+    with pytest.raises(ValueError, match=message):
+        clean_env.step(action)
+
+
+def test_unstable_simulation_ends_the_episode_as_a_failure(clean_env):
+    clean_env.reset(seed=0)
+    clean_env.data.qvel[:7] = 1e12  # as if the physics had exploded
+    obs, reward, terminated, truncated, info = clean_env.step(np.array([0.4, 0.0, 0.2, 0.0]))
+    assert terminated and not info["is_success"]
+    assert "unstable" in info["failure_reason"]
+    assert np.isfinite(obs["agent_pos"]).all()
+
+
+def test_object_sets(tmp_path):
+    train, test = load_object_set("train"), load_object_set("test")
+    assert len(train) >= 16 and len(test) >= 6
+    combos = lambda objs: {(o.shape, o.rgb) for o in objs}  # noqa: E731
+    assert not combos(train) & combos(test), "held-out shape/colour combinations must not appear in training"
+    assert len({(o.shape, o.size, o.rgb, o.mass) for o in train}) == len(train)
+
+    custom = tmp_path / "mine.yaml"
+    custom.write_text("- {name: grey puck, shape: cylinder, size: [0.02, 0.012], colour: grey, mass: 0.05}\n")
+    env = MilaPandaEnv(object_set=str(custom), **SMALL)
+    env.reset(seed=0)
+    assert env.object.name == "grey puck" and "grey puck" in env.task_description
+    env.close()
+    as_json = tmp_path / "mine.json"
+    as_json.write_text('[{"name": "tiny cube", "shape": "box", "size": [0.015, 0.015, 0.015], "colour": [0.2, 0.2, 0.9], "mass": 0.03}]')
+    assert load_object_set(as_json)[0].rgb == (0.2, 0.2, 0.9)
+
+
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        ("- {name: a, shape: torus, size: [0.02], colour: blue, mass: 0.1}", r"entry 0 \('a'\): shape 'torus'"),
+        ("- {name: ok, shape: sphere, size: [0.02], colour: blue, mass: 0.1}\n- {name: b, shape: box, size: [0.02], colour: blue, mass: 0.1}", r"entry 1 \('b'\): a box needs size"),
+        ("- {name: c, shape: sphere, size: [0.05], colour: blue, mass: 0.1}", "across the fingers"),
+        ("- {name: d, shape: sphere, size: [0.02], colour: mauve, mass: 0.1}", "colour 'mauve'"),
+        ("- {name: e, shape: sphere, size: [0.02], colour: blue}", "missing mass"),
+        ("- {name: f, shape: sphere, size: [0.02], colour: blue, mass: 0.1}\n- {name: f, shape: sphere, size: [0.02], colour: cyan, mass: 0.1}", "repeated"),
+        ("not: [a list", "not valid YAML"),
+    ],
+)
+def test_malformed_object_set_names_the_bad_entry(tmp_path, text, message):
+    path = tmp_path / "bad.yaml"
+    path.write_text(text)
+    with pytest.raises(ObjectSetError, match=message):
+        load_object_set(path)
+
+
+def test_other_bad_construction_arguments():
+    with pytest.raises(ValueError, match="unknown task variant"):
+        MilaPandaEnv(task="foggy")
+    with pytest.raises(ObjectSetError, match="neither a built-in set"):
+        MilaPandaEnv(object_set="no/such/file.yaml")
+    with pytest.raises(ValueError, match="image_height"):
+        MilaPandaEnv(image_height=8)
+    with pytest.raises(ValueError, match="not a variant"):
+        MilaPandaEnvConfig(task="foggy")
+    env = MilaPandaEnv(**SMALL)
+    with pytest.raises(ValueError, match="not in the object set"):
+        env.reset(seed=0, options={"object": "golden egg"})
+    env.close()
