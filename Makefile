@@ -1,22 +1,15 @@
 # Two entry points for a newcomer; each does the setup first when it is missing.
 #   make demo   the main job on a small built-in default
 #   make test   the test suite
-.PHONY: setup demo test bench
+.PHONY: setup demo test
 VENV := .venv
-STAMP := $(VENV)/.installed
 
-setup: $(STAMP)
+# scripts/setup.sh is idempotent: it returns in seconds when nothing changed.
+setup:
+	@bash scripts/setup.sh
 
-# Re-runs only when pyproject.toml changes, so a second `make` takes seconds.
-$(STAMP): pyproject.toml scripts/setup.sh
-	bash scripts/setup.sh
-	touch $(STAMP)
-
-demo: $(STAMP)
+demo: setup
 	MUJOCO_GL=egl $(VENV)/bin/lerobot-mila-demo
 
-test: $(STAMP)
+test: setup
 	MUJOCO_GL=egl HF_HUB_OFFLINE=1 HF_HUB_DISABLE_XET=1 $(VENV)/bin/python -m pytest -q tests
-
-bench: $(STAMP)
-	MUJOCO_GL=egl $(VENV)/bin/python -m benchmarks

@@ -26,7 +26,16 @@ if [ ! -x .venv/bin/python ]; then
     echo "[setup] creating .venv with $PY"
     "$PY" -m venv .venv
 fi
-.venv/bin/python -m pip install -q --upgrade pip
+# The install is redone only when what it depends on changed, so a second run takes seconds.
+STAMP=.venv/.installed
+WANT="$(cat pyproject.toml scripts/setup.sh | sha256sum | cut -d' ' -f1)"
+if [ -f "$STAMP" ] && [ "$(cat "$STAMP")" = "$WANT" ]; then
+    echo "[setup] up to date"
+    exit 0
+fi
+.venv/bin/python -m pip install -q --upgrade pip 2>&1 | grep -v "^WARNING: Location" || true
 echo "[setup] installing lerobot_policy_mila[test] (editable); the first time this downloads ~2.3 GB"
-.venv/bin/python -m pip install -q -e '.[test]'
+.venv/bin/python -m pip install -q -e '.[test]' 2>&1 | grep -v "^WARNING: Location" || true
+.venv/bin/python -c "import lerobot_mila, lerobot, mujoco, gym_hil" || { echo "[setup] install failed" >&2; exit 1; }
+echo "$WANT" > "$STAMP"
 echo "[setup] done"

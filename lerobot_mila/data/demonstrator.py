@@ -237,6 +237,10 @@ class ScriptedDemonstrator:
     def _push(self, st: dict) -> None:
         s = self.style
         basket, marker = st["basket_pos"], st["marker_xy"]
+        outside = np.max(np.abs(st["object_pos"][:2] - basket[:2])) > BASKET_OUTER_HALF
+        if st["stage"] < 2 and outside and st["object_pos"][2] < BASKET_FLOOR + 0.05:
+            self._switch(Skill.REACH)  # the release missed the basket: pick the object up again
+            return
         to_goal = marker - basket[:2]
         dist = float(np.linalg.norm(to_goal))
         if dist < self.GOAL_TOLERANCE:
@@ -273,10 +277,6 @@ class ScriptedDemonstrator:
             if lead > 0.03:
                 new -= u * (lead - 0.03)
             self.mover.go([(np.array([*new, s.push_height]), True)])
-        if not st["in_basket"] and st["stage"] < 2 and self.phase != "pushing":
-            # The object is not in the basket (fell out before the push began): start over.
-            if np.linalg.norm(st["object_pos"][:2] - basket[:2]) > BASKET_OUTER_HALF and st["object_pos"][2] < BASKET_FLOOR + 0.05:
-                self._switch(Skill.REACH)
 
     def _done(self, st: dict) -> None:
         self.gripper = 0.0

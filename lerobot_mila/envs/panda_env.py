@@ -14,6 +14,7 @@ end-effector position x, y, z (m).
 
 from __future__ import annotations
 
+import atexit
 import weakref
 from typing import Any
 
@@ -94,8 +95,8 @@ class MilaPandaEnv(gym.Env):
         self.ids = scene_ids(self.model)
         self._n_substeps = int(round(1.0 / CONTROL_HZ / PHYSICS_DT))
         self._renderer = mujoco.Renderer(self.model, height=image_height, width=image_width)
-        # Free the GL context while the interpreter is still whole, not in a late __del__.
         self._finalizer = weakref.finalize(self, self._renderer.close)
+        _close_at_exit(self._renderer)
         # Shadows and reflections cost most of the render time on a software renderer and add
         # little for a policy at 128 px.
         self._renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = False
@@ -363,6 +364,21 @@ class MilaPandaEnv(gym.Env):
             "stage": self._state.stage,
             "success": self._state.success,
         }
+
+
+_LIVE_RENDERERS: "weakref.WeakSet[mujoco.Renderer]" = weakref.WeakSet()
+_EXIT_HOOK_REGISTERED = False
+
+
+def _close_at_exit(renderer: mujoco.Renderer) -> None:
+    """Free GL contexts at exit before MuJoCo terminates the EGL display (its own exit hook,
+    registered when the first context is made; hooks run last-registered first), instead of
+    in late __del__ calls that fail noisily on a display that is gone."""
+    global _EXIT_HOOK_REGISTERED
+    _LIVE_RENDERERS.add(renderer)
+    if not _EXIT_HOOK_REGISTERED:
+        atexit.register(lambda: [r.close() for r in list(_LIVE_RENDERERS)])
+        _EXIT_HOOK_REGISTERED = True
 
 
 def _site_linvel(model: mujoco.MjModel, data: mujoco.MjData, site: int) -> np.ndarray:
