@@ -209,16 +209,14 @@ class MilaPandaEnv(gym.Env):
         self._target = np.clip(action[:3].astype(np.float64), WORKSPACE[0], WORKSPACE[1])
         self._gripper_cmd = float(np.clip(action[3], 0.0, 1.0))
         self.data.ctrl[self.ids.gripper_actuator] = self._gripper_cmd * MAX_GRIPPER_CTRL
-        unstable = False
-        # MuJoCo resets the state by itself when accelerations blow up, and counts a warning;
-        # either that count or a non-finite state means the episode's physics is lost.
+        # MuJoCo resets the state by itself when the physics blows up, and counts a warning;
+        # either that count or a non-finite state means the episode's physics is lost. Checked
+        # once per control step: the few substeps after a reset change nothing of that.
         warnings_before = self._instability_warnings()
         for _ in range(self._n_substeps):
             self._apply_push()
             self._control_substep(self._target)
-            if self._instability_warnings() > warnings_before or not np.isfinite(self.data.qpos).all():
-                unstable = True
-                break
+        unstable = self._instability_warnings() > warnings_before or not np.isfinite(self.data.qpos).all()
         self._steps += 1
         if unstable:
             # Keep the evaluation loop alive: end this episode as a failure with the reason.
