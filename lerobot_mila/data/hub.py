@@ -241,6 +241,7 @@ def push_dataset(
     private: bool = False,
     tag: str | None = CODEBASE_VERSION,
     push_videos: bool = True,
+    card_kwargs: dict | None = None,
 ) -> PushResult:
     """Push a finalized dataset (an object, or its root directory) with ``LeRobotDataset.push_to_hub()``.
 
@@ -248,7 +249,8 @@ def push_dataset(
     longer has are deleted from the repository. `tag` (LeRobot's codebase version by default,
     which is what ``LeRobotDataset(repo_id)`` looks for) moves only after all of that, so readers
     of the tag never see a partial push. A failed push can simply be run again: files the
-    server already has are not sent twice.
+    server already has are not sent twice. `card_kwargs` go to LeRobot's dataset card template
+    (``create_lerobot_dataset_card``), e.g. ``{"dataset_description": "..."}``.
     """
     ds = _dataset_to_push(dataset, repo_id)
     repo_id = validate_repo_id(ds.repo_id)
@@ -257,7 +259,7 @@ def push_dataset(
         token_sent = _token_sent(token)
         try:
             # LeRobot's push: create the repo, upload the folder, push the dataset card.
-            ds.push_to_hub(private=private, tag_version=False, push_videos=push_videos)
+            ds.push_to_hub(private=private, tag_version=False, push_videos=push_videos, **(card_kwargs or {}))
             _delete_stale_files(api, repo_id, Path(ds.root), push_videos)
             if tag is not None:
                 # As LeRobot's push_to_hub(tag_version=True) does, and last.
