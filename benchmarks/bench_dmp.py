@@ -13,7 +13,6 @@ comparison favours it.
 from __future__ import annotations
 
 import argparse
-import statistics
 import sys
 import time
 from pathlib import Path
@@ -24,18 +23,8 @@ import torch
 if __package__ in (None, ""):  # run as a script: make the repository importable
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from benchmarks.timing import median_seconds  # noqa: E402
 from lerobot_mila.primitives import DMP, DMPConfig  # noqa: E402
-
-
-def _median_seconds(fn, repeats: int, warmup: int = 2) -> float:
-    for _ in range(warmup):
-        fn()
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - start)
-    return statistics.median(times)
 
 
 def main(argv=None) -> dict:
@@ -77,8 +66,8 @@ def main(argv=None) -> dict:
         with torch.no_grad():
             dmp.rollout(xi0, goal, tau, times)
 
-    torch_fb = _median_seconds(forward_backward, args.repeats)
-    torch_f = _median_seconds(forward_only, args.repeats)
+    torch_fb = median_seconds(forward_backward, args.repeats, warmup=2)
+    torch_f = median_seconds(forward_only, args.repeats, warmup=2)
     n_traj = b * c
     print(f"torch batched DMP ({args.dtype}, {torch.get_num_threads()} threads): "
           f"{b} x {c} skills x {args.steps} steps x {d} dims")
@@ -125,7 +114,7 @@ def main(argv=None) -> dict:
     ):
         try:
             refs = build(int_dt)
-            seconds = _median_seconds(lambda: reference(refs, step_function), repeats=3, warmup=1) / samples
+            seconds = median_seconds(lambda: reference(refs, step_function), repeats=3, warmup=1) / samples
         except (KeyError, ValueError) as err:
             print(f"  {label}: unavailable ({err})")
             continue

@@ -5,3 +5,4 @@ Importing the package registers what the plugin offers with LeRobot: the ``mila_
 """
 
 from lerobot_mila import envs  # noqa: F401  (registers EnvConfig and gym ids)
+from lerobot_mila import policies  # noqa: F401  (registers the mila policy configs)

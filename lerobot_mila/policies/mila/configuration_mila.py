@@ -1,0 +1,216 @@
+"""MiLa's policy configuration, registered with LeRobot as `mila` (and `mila_noweight`).
+
+Everything that fixes the shapes of the saved state is here (skills, DMP basis functions, GMM
+components, encoder widths), so `from_pretrained` can build an empty policy of the right shape
+before the safetensors load into it: a checkpoint needs neither the skills nor the training
+dataset.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from lerobot.configs import FeatureType, NormalizationMode, PreTrainedConfig
+from lerobot.optim import AdamConfig
+
+from lerobot_mila.primitives import SkillSpec
+
+ADAPT_SCOPES = ("all", "head")
+
+
+@PreTrainedConfig.register_subclass("mila")
+@dataclass
+class MilaConfig(PreTrainedConfig):
+    """Meta-Imitation Learning with Adaptive Dynamical Primitives.
+
+    Data: `--dataset.repo_id` is the meta-training dataset (whole unsegmented demos, one task per
+    object, >= 2 demos per task); `--policy.skills_repo_id` (+ `--policy.skills_root`) the skills
+    dataset that fits the skill repertoire when the policy is created for training; at
+    evaluation `--policy.adaptation_repo_id` (+ `..._root`) the one-shot demos.
+    """
+
+    # ------------------------------------------------------------------ datasets
+    skills_repo_id: str | None = None
+    skills_root: str | None = None
+    skills_task_format: str = "skill: {name}"
+    """Task string of each skill's episodes in the skills dataset."""
+    adaptation_repo_id: str | None = None
+    adaptation_root: str | None = None
+    frame_cache_dir: str | None = None
+    """Where decoded training frames are memory-mapped (default: $HF_LEROBOT_HOME/mila_frame_cache)."""
+
+    # ------------------------------------------------------------------ inputs
+    image_key: str = "observation.images.top"
+    state_key: str = "observation.state"
+    ee_position_indices: list[int] = field(default_factory=lambda: [8, 9, 10])
+    """Where the end-effector xyz sits in the state vector (the DMPs run from it)."""
+    fps: int = 10
+    """Control rate of the datasets and the env; the DMPs' time step is 1 / fps."""
+
+    # ------------------------------------------------------------------ skill repertoire
+    skill_names: list[str] = field(default_factory=lambda: ["reach", "place", "push"])
+    skill_gripper_during: list[float] = field(default_factory=lambda: [0.0, 1.0, 0.0])
+    skill_gripper_at_end: list[float] = field(default_factory=lambda: [1.0, 0.0, 0.0])
+    skill_loss_weights: list[float] = field(default_factory=lambda: [1.0, 1.0, 1.0])
+    """gamma_c of Eq. 6."""
+    dmp_n_basis: int = 10
+    covariance_components: int = 8
+    covariance_eig_floor: float = 1e-6
+    identity_covariance: bool = False
+    """MiLa-NoWeight: Sigma_c(t) replaced by the identity in the loss."""
+
+    # ------------------------------------------------------------------ network
+    image_size: int = 64
+    encoder_channels: list[int] = field(default_factory=lambda: [32, 32, 64, 64])
+    embedding_dim: int = 64
+    head_hidden_dim: int = 128
+    workspace_low: list[float] = field(default_factory=lambda: [0.20, -0.36, 0.012])
+    workspace_high: list[float] = field(default_factory=lambda: [0.72, 0.36, 0.45])
+    max_duration_factor: float = 3.0
+    """A predicted duration stays within [prior / f, prior * f] of the skill's mean demo duration."""
+
+    # ------------------------------------------------------------------ meta-learning
+    inner_lr: float = 0.1
+    inner_steps: int = 1
+    first_order: bool = False
+    """First-order MAML: cheaper, but the goal-image embedding (used only by the inner step)
+    then gets no outer gradient and stays at its initialisation."""
+    adapt_scope: str = "all"
+    """Parameters the inner step adapts: "all" (encoder, goal embedding, head) or "head"."""
+    loss_scale: float | None = None
+    """Eq. 6 is multiplied by this, so the inner step's size means the same with and without
+    Sigma: default 1e-3 with the covariance (Mahalanobis terms of ~1e3 where the demos agree to
+    ~1 mm) and 10 with the identity (squared metres, ~1e-2). It changes no optimum of Eq. 6
+    itself, only its balance against the duration term below."""
+    duration_loss_weight: float = 1.0
+    """Weight of ((sum_c tau_c - T) / T)^2 (T the demo's length, no segmentation needed) added to
+    the scaled Eq. 6; 0 gives the paper's Eq. 6 alone. Why: Sigma_c is evaluated at t / tau_c, so
+    Eq. 6 can be lowered by moving demo samples into low-precision stretches (the held end of the
+    last skill) instead of fitting them; on the tiny test data lerobot-train with 0 shrank every
+    duration to its lower bound within 50 steps (3.5 s planned for 10 s demos)."""
+    pairing_seed: int = 0
+    exclude_episodes: list[int] = field(default_factory=list)
+    """Training episodes MiLa ignores (too short, or the only demo of their task). The policy
+    sees the dataset's metadata, not --dataset.episodes, so excluding is said here; a frame the
+    sampler still draws from an excluded episode stands for a random included one."""
+    min_frames_per_subtask: int = 3
+    """A training episode needs at least this many frames per subtask."""
+
+    # ------------------------------------------------------------------ acting
+    settle_s: float = 0.5
+    """Time given to the skill's end-of-skill gripper command before the next glance."""
+    goal_tolerance_m: float = 0.01
+    """A skill ends (its end-of-skill gripper command is issued) once tau has passed and the arm
+    is this close to its goal, or max_overrun_s after tau at the latest."""
+    max_overrun_s: float = 1.5
+    adaptation_steps: int | None = None
+    """Inner steps on a one-shot demo at evaluation (default: inner_steps)."""
+
+    # ------------------------------------------------------------------ training
+    optimizer_lr: float = 1e-3
+    optimizer_weight_decay: float = 0.0
+    torch_threads: int = 1
+    """torch.set_num_threads when the policy is built (0 leaves torch's default): on a busy
+    small machine more threads are slower for these small tensors."""
+
+    normalization_mapping: dict[str, NormalizationMode] = field(
+        default_factory=lambda: {
+            # MiLa works in metres and raw pixels: the DMPs need absolute positions.
+            "VISUAL": NormalizationMode.IDENTITY,
+            "STATE": NormalizationMode.IDENTITY,
+            "ACTION": NormalizationMode.IDENTITY,
+        }
+    )
+
+    def __post_init__(self):
+        super().__post_init__()
+        n = len(self.skill_names)
+        for name in ("skill_gripper_during", "skill_gripper_at_end", "skill_loss_weights"):
+            if len(getattr(self, name)) != n:
+                raise ValueError(f"--policy.{name} needs one value per skill {self.skill_names}, got {getattr(self, name)}")
+        self.skill_specs  # validates names and values
+        if len(self.workspace_low) != 3 or len(self.workspace_high) != 3 or any(
+            lo >= hi for lo, hi in zip(self.workspace_low, self.workspace_high)):
+            raise ValueError("--policy.workspace_low/high must be 3 values each with low < high")
+        if len(self.ee_position_indices) != 3:
+            raise ValueError("--policy.ee_position_indices must name the 3 state indices of the end-effector xyz")
+        if self.adapt_scope not in ADAPT_SCOPES:
+            raise ValueError(f"--policy.adapt_scope={self.adapt_scope!r}: choose one of {ADAPT_SCOPES}")
+        if self.inner_steps < 0 or (self.adaptation_steps is not None and self.adaptation_steps < 0):
+            raise ValueError("--policy.inner_steps and --policy.adaptation_steps must be >= 0")
+        if self.image_size < 16:
+            raise ValueError(f"--policy.image_size={self.image_size} is too small (>= 16)")
+        if self.fps <= 0:
+            raise ValueError(f"--policy.fps must be > 0, got {self.fps}")
+
+    @property
+    def skill_specs(self) -> tuple[SkillSpec, ...]:
+        return tuple(
+            SkillSpec(name, gripper_during=d, gripper_at_end=e, loss_weight=w)
+            for name, d, e, w in zip(self.skill_names, self.skill_gripper_during, self.skill_gripper_at_end,
+                                     self.skill_loss_weights, strict=True)
+        )
+
+    @property
+    def effective_loss_scale(self) -> float:
+        if self.loss_scale is not None:
+            return float(self.loss_scale)
+        return 10.0 if self.identity_covariance else 1e-3
+
+    @property
+    def dt(self) -> float:
+        return 1.0 / self.fps
+
+    @property
+    def n_adaptation_steps(self) -> int:
+        return self.inner_steps if self.adaptation_steps is None else self.adaptation_steps
+
+    # ------------------------------------------------------------------ LeRobot's contract
+
+    @property
+    def observation_delta_indices(self) -> None:
+        # The sampler's single frame only names its episode: forward reads whole episodes.
+        return None
+
+    @property
+    def action_delta_indices(self) -> None:
+        return None
+
+    @property
+    def reward_delta_indices(self) -> None:
+        return None
+
+    def get_optimizer_preset(self) -> AdamConfig:
+        return AdamConfig(lr=self.optimizer_lr, weight_decay=self.optimizer_weight_decay, grad_clip_norm=10.0)
+
+    def get_scheduler_preset(self) -> None:
+        return None
+
+    def validate_features(self) -> None:
+        features = self.input_features or {}
+        if self.image_key not in features or features[self.image_key].type is not FeatureType.VISUAL:
+            cameras = [k for k, f in features.items() if f.type is FeatureType.VISUAL]
+            raise ValueError(
+                f"MiLa needs the camera {self.image_key!r} among the inputs, but the dataset/env provides "
+                f"cameras {cameras}: record the top camera, or name yours with --policy.image_key=<key>"
+            )
+        state = features.get(self.state_key)
+        if state is None or state.type is not FeatureType.STATE:
+            raise ValueError(
+                f"MiLa needs the robot state {self.state_key!r} (end-effector xyz at indices "
+                f"{self.ee_position_indices}) among the inputs, but the inputs are {sorted(features)}: "
+                "record the state, or name it with --policy.state_key=<key>"
+            )
+        if state.shape[-1] <= max(self.ee_position_indices):
+            raise ValueError(
+                f"{self.state_key!r} has shape {tuple(state.shape)} but --policy.ee_position_indices="
+                f"{self.ee_position_indices} point past it: set the indices of the end-effector xyz"
+            )
+
+
+@PreTrainedConfig.register_subclass("mila_noweight")
+@dataclass
+class MilaNoWeightConfig(MilaConfig):
+    """The MiLa-NoWeight ablation: MiLa with Sigma_c(t) = identity in the loss."""
+
+    identity_covariance: bool = True

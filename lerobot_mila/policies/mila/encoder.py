@@ -1,0 +1,42 @@
+"""A small convolutional image encoder, trained from scratch (no downloaded weights).
+
+GroupNorm rather than BatchNorm: MAML evaluates the network functionally on one demo at a
+time, and batch statistics of a handful of frames (or running statistics that differ between
+the inner and the outer pass) would make the adapted parameters depend on the batch.
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+
+def resize_images(images: torch.Tensor, size: int) -> torch.Tensor:
+    """(N, 3, H, W) floats in [0, 1] -> (N, 3, size, size); the same resampling for the
+    training cache and for the env's frames, so train and test inputs match."""
+    if images.shape[-2:] == (size, size):
+        return images
+    return F.interpolate(images, size=(size, size), mode="bilinear", antialias=True, align_corners=False)
+
+
+class ImageEncoder(nn.Module):
+    """(N, 3, S, S) in [0, 1] -> (N, embedding_dim). Stride-2 convolutions, then the last small
+    feature map is flattened rather than averaged: the head has to say WHERE the object, the
+    basket and the marker are, and a global average would throw positions away."""
+
+    def __init__(self, channels: list[int], embedding_dim: int, image_size: int):
+        super().__init__()
+        layers, in_ch = [], 3
+        for out_ch in channels:
+            layers += [nn.Conv2d(in_ch, out_ch, 3, stride=2, padding=1), nn.GroupNorm(min(8, out_ch), out_ch), nn.ReLU()]
+            in_ch = out_ch
+        self.conv = nn.Sequential(*layers)
+        with torch.no_grad():
+            side = self.conv(torch.zeros(1, 3, image_size, image_size)).shape[-1]
+        # Flattening keeps position information; a 4x4 map of 64 channels is 1024 numbers.
+        self.project = nn.Linear(in_ch * side * side, embedding_dim)
+
+    def forward(self, images: torch.Tensor) -> torch.Tensor:
+        features = self.conv(images * 2.0 - 1.0)
+        return torch.relu(self.project(features.flatten(1)))

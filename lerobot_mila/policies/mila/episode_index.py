@@ -1,0 +1,215 @@
+"""Whole episodes for an episode-level policy trained inside `lerobot-train`.
+
+LeRobot's sampler hands the policy single frames; MiLa learns from whole demos and from pairs of
+demos of one task. When the policy is created for training it gets the dataset's metadata, and
+this module builds, once, from the dataset's own files:
+- per episode its commanded trajectory (the action's xyz, what Eq. 6 compares against), its
+  length, its task and the measured end-effector position at its first frame;
+- the top-camera frames of every episode, decoded once with LeRobot's decoder, resized to the
+  policy's input size and kept as uint8 in a memory-mapped file (a training step then reads the
+  3 or 4 frames it needs from memory instead of decoding video).
+`forward` turns each sampled frame into its episode (`episode_index`), draws another episode of
+the same task as the validation demo, and reads frames at the predicted subtask boundaries.
+
+Never read: `subtask_index` or any other annotation; only action, state, task and frames.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import torch
+from tqdm import tqdm
+
+from .encoder import resize_images
+
+logger = logging.getLogger(__name__)
+
+
+class MilaDataError(ValueError):
+    """A dataset MiLa cannot learn from; the message names the dataset, episode or key and the fix."""
+
+
+def describe(meta) -> str:
+    return f"dataset {meta.repo_id!r} (root {meta.root})"
+
+
+def read_columns(meta, columns: list[str]) -> dict[int, dict[str, np.ndarray]]:
+    """Per episode index, the requested columns of its frames in frame order, read from the
+    dataset's parquet files."""
+    files = sorted(Path(meta.root, "data").glob("**/*.parquet"))
+    if not files:
+        raise MilaDataError(f"{describe(meta)} has no data files under {Path(meta.root, 'data')}: pull or record it first")
+    table = pd.concat([pd.read_parquet(f, columns=["episode_index", "frame_index", *columns]) for f in files])
+    table = table.sort_values(["episode_index", "frame_index"])
+    episodes = {}
+    for episode, rows in table.groupby("episode_index", sort=True):
+        episodes[int(episode)] = {c: np.stack(rows[c].to_numpy()).astype(np.float32) for c in columns}
+    return episodes
+
+
+def episode_tasks(meta) -> dict[int, str]:
+    tasks = {}
+    for row in meta.episodes:
+        names = list(row["tasks"])
+        tasks[int(row["episode_index"])] = names[0] if names else ""
+    return tasks
+
+
+def check_feature(meta, key: str, what: str, flag: str) -> None:
+    if key not in meta.features:
+        present = [k for k in meta.features if k.startswith("observation.")]
+        raise MilaDataError(
+            f"{describe(meta)} has no {what} {key!r} (it has {present}): record it, or point "
+            f"{flag} at the key that holds it"
+        )
+
+
+@dataclass
+class Demo:
+    """One episode as MiLa uses it (tensors on CPU)."""
+
+    episode: int
+    task: str
+    trajectory: torch.Tensor  # (T, 3) commanded end-effector xyz
+    start: torch.Tensor  # (3,) measured end-effector xyz at frame 0
+    frames: np.ndarray  # (T, 3, S, S) uint8 (a view into the memory-mapped cache)
+
+    def __len__(self) -> int:
+        return self.trajectory.shape[0]
+
+    def frame(self, index: int) -> torch.Tensor:
+        """(1, 3, S, S) float in [0, 1]; index clamped to the episode."""
+        index = min(max(int(index), 0), len(self) - 1)
+        return torch.from_numpy(np.array(self.frames[index])).float().div_(255.0).unsqueeze(0)
+
+    def goal_image(self) -> torch.Tensor:
+        return self.frame(len(self) - 1)
+
+
+class EpisodeIndex:
+    """Every episode of a dataset, ready for Eq. 6 and for MAML pairing."""
+
+    def __init__(self, meta, config, *, require_pairs: bool = True):
+        self.description = describe(meta)
+        self.config = config
+        check_feature(meta, config.image_key, "camera", "--policy.image_key")
+        check_feature(meta, config.state_key, "robot state", "--policy.state_key")
+        check_feature(meta, "action", "action", "the dataset's action feature")
+        if int(meta.fps) != int(config.fps):
+            raise MilaDataError(
+                f"{self.description} is recorded at {meta.fps} fps but the policy's DMPs run at "
+                f"--policy.fps={config.fps}: record at {config.fps} fps or set --policy.fps={meta.fps}"
+            )
+        columns = read_columns(meta, ["action", config.state_key])
+        excluded = set(getattr(config, "exclude_episodes", []) or []) if require_pairs else set()
+        columns = {e: c for e, c in columns.items() if e not in excluded}
+        tasks = episode_tasks(meta)
+        ee = list(config.ee_position_indices)
+        n_skills = len(config.skill_names)
+        minimum = n_skills * config.min_frames_per_subtask
+        self.trajectories, self.starts, self.tasks, self.offsets, self.lengths = {}, {}, {}, {}, {}
+        offset = 0
+        for episode in sorted(columns):
+            action, state = columns[episode]["action"], columns[episode][config.state_key]
+            if len(action) < minimum:
+                raise MilaDataError(
+                    f"episode {episode} of {self.description} has {len(action)} frames, too short for "
+                    f"{n_skills} subtasks of at least {config.min_frames_per_subtask} frames each "
+                    f"({minimum}): leave it out with --policy.exclude_episodes=[{episode}] or re-record it"
+                )
+            self.trajectories[episode] = torch.from_numpy(action[:, :3].copy())
+            self.starts[episode] = torch.from_numpy(state[0, ee].copy())
+            self.tasks[episode] = tasks.get(episode, "")
+            self.offsets[episode], self.lengths[episode] = offset, len(action)
+            offset += len(action)
+        self.episodes = sorted(self.trajectories)
+        self.by_task: dict[str, list[int]] = {}
+        for episode in self.episodes:
+            self.by_task.setdefault(self.tasks[episode], []).append(episode)
+        if require_pairs:
+            single = {t: e for t, e in self.by_task.items() if len(e) < 2}
+            if single:
+                listed = "; ".join(f"{t!r} (episode {e[0]})" for t, e in single.items())
+                raise MilaDataError(
+                    f"{self.description}: MAML pairs two different demos of the same task, but these tasks "
+                    f"have a single demo: {listed}. Record at least 2 demos per task, or leave those "
+                    f"episodes out with --policy.exclude_episodes={sorted(e[0] for e in single.values())}"
+                )
+        self.frames = self._frame_cache(meta, offset)
+
+    # ------------------------------------------------------------------ frames
+
+    def _cache_path(self, meta, total: int) -> Path:
+        from lerobot.utils.constants import HF_LEROBOT_HOME
+
+        base = Path(self.config.frame_cache_dir) if self.config.frame_cache_dir else HF_LEROBOT_HOME / "mila_frame_cache"
+        info = Path(meta.root, "meta", "info.json")
+        stamp = info.stat().st_mtime_ns if info.exists() else 0
+        key = json.dumps([str(Path(meta.root).resolve()), meta.repo_id, total, self.config.image_key,
+                          self.config.image_size, stamp])
+        digest = hashlib.sha1(key.encode()).hexdigest()[:16]
+        return base / f"{meta.repo_id.replace('/', '--')}-{self.config.image_size}px-{digest}.npy"
+
+    def _frame_cache(self, meta, total: int) -> np.ndarray:
+        size = self.config.image_size
+        path = self._cache_path(meta, total)
+        shape = (total, 3, size, size)
+        if path.exists():
+            frames = np.load(path, mmap_mode="r")
+            if frames.shape == shape:
+                return frames
+        from lerobot.datasets.video_utils import decode_video_frames
+
+        path.parent.mkdir(parents=True, exist_ok=True)
+        partial = path.with_suffix(f".partial-{os.getpid()}.npy")
+        out = np.lib.format.open_memmap(partial, mode="w+", dtype=np.uint8, shape=shape)
+        key = self.config.image_key
+        rows = {int(r["episode_index"]): r for r in meta.episodes}
+        logger.info("MiLa: decoding %d frames of %s once into %s", total, self.description, path)
+        for episode in tqdm(self.episodes, desc="MiLa: decoding frames once", unit="episode", leave=False):
+            row, length = rows[episode], self.lengths[episode]
+            video = Path(meta.root) / meta.get_video_file_path(episode, key)
+            start = float(row[f"videos/{key}/from_timestamp"])
+            stamps = [start + i / meta.fps for i in range(length)]
+            decoded = decode_video_frames(video, stamps, tolerance_s=1e-4, return_uint8=True)  # (T, 3, H, W)
+            resized = resize_images(decoded.float() / 255.0, size)
+            offset = self.offsets[episode]
+            out[offset : offset + length] = (resized * 255.0).round().clamp(0, 255).to(torch.uint8).numpy()
+        out.flush()
+        del out
+        partial.replace(path)  # readers never see a half-written cache
+        return np.load(path, mmap_mode="r")
+
+    # ------------------------------------------------------------------ access
+
+    def stand_in(self, episode: int, rng: np.random.Generator) -> int:
+        """`episode` if it is indexed, else a random indexed one (a frame of an excluded episode)."""
+        return episode if episode in self.trajectories else int(self.episodes[rng.integers(len(self.episodes))])
+
+    def demo(self, episode: int) -> Demo:
+        if episode not in self.trajectories:
+            raise MilaDataError(f"episode {episode} is not in {self.description} (it has {self.episodes[:10]}...)")
+        offset, length = self.offsets[episode], self.lengths[episode]
+        return Demo(episode=episode, task=self.tasks[episode], trajectory=self.trajectories[episode],
+                    start=self.starts[episode], frames=self.frames[offset : offset + length])
+
+    def validation_partner(self, episode: int, rng: np.random.Generator) -> int:
+        """Another episode of the same task, uniformly."""
+        others = [e for e in self.by_task[self.tasks[episode]] if e != episode]
+        if not others:
+            raise MilaDataError(
+                f"episode {episode} of {self.description} is the only demo of task {self.tasks[episode]!r}: "
+                "MAML needs a second demo of the same task"
+            )
+        return int(others[rng.integers(len(others))])
+
+    def episodes_of_task(self, task: str) -> list[int]:
+        return list(self.by_task.get(task, []))

@@ -1,0 +1,73 @@
+"""The high-level policy pi_theta(xi0, g, tau | o_c, o_T) of the paper, one subtask at a time.
+
+Inputs per subtask c: the image at its start o_c, a goal embedding (the encoded goal image o_T
+during the inner MAML step, the learned vector z0 otherwise), the skill index, and the start
+position xi0_c (the measured end-effector position for c = 1, the previous subtask's goal for the
+others, see `meta_learning.plan_demo`). Outputs: the goal g_c and the duration tau_c.
+
+Why the start is not predicted: the DMP is always run from the robot's measured state at
+execution, and during training continuity (xi0_c = g_{c-1}) is what the concatenated rollout of
+Eq. 6 assumes; predicting offsets would add outputs that execution ignores.
+
+Parametrisation. g = low + (high - low) * sigmoid(.) keeps goals in the reachable workspace;
+tau = prior_c * exp(f * tanh(.)) (f = log max_duration_factor) starts at the skill's mean demo
+duration and stays positive and bounded, so early training never produces degenerate DMPs.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+from torch import nn
+
+from .encoder import ImageEncoder
+
+
+class HighLevelPolicy(nn.Module):
+    def __init__(self, n_skills: int, image_size: int, channels: list[int], embedding_dim: int, hidden_dim: int,
+                 workspace_low: list[float], workspace_high: list[float], max_duration_factor: float):
+        super().__init__()
+        self.n_skills = n_skills
+        self.encoder = ImageEncoder(channels, embedding_dim, image_size)
+        self.goal_embedding = nn.Linear(embedding_dim, embedding_dim)
+        # z0 stands in for the goal image's embedding when no goal image exists (meta-test).
+        self.z0 = nn.Parameter(torch.zeros(embedding_dim))
+        self.head = nn.Sequential(
+            nn.Linear(2 * embedding_dim + n_skills + 3, hidden_dim), nn.ReLU(),
+            nn.Linear(hidden_dim, hidden_dim), nn.ReLU(),
+            nn.Linear(hidden_dim, 4),
+        )
+        self.register_buffer("workspace_low", torch.tensor(workspace_low, dtype=torch.float32), persistent=False)
+        self.register_buffer("workspace_high", torch.tensor(workspace_high, dtype=torch.float32), persistent=False)
+        self.log_duration_range = math.log(max_duration_factor)
+        with torch.no_grad():
+            # Start at the centre of the workspace and at the prior duration.
+            self.head[-1].weight.mul_(0.1)
+            self.head[-1].bias.zero_()
+
+    def inner_parameter_names(self, scope: str) -> list[str]:
+        """Parameters a MAML inner step adapts. z0 never: the inner step sees a goal image."""
+        names = [n for n, _ in self.named_parameters() if n != "z0"]
+        return names if scope == "all" else [n for n in names if n.startswith("head.")]
+
+    def forward(self, image: torch.Tensor, skill: int, start: torch.Tensor, duration_prior: torch.Tensor,
+                goal_image: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+        """image (B, 3, S, S), start (B, 3), duration_prior (scalar s), goal_image (B, 3, S, S) or
+        None for z0 -> goal (B, 3), duration (B,) seconds."""
+        batch = image.shape[0]
+        if goal_image is None:
+            features = self.encoder(image)
+            goal = self.z0.expand(batch, -1)
+        else:
+            # One encoder pass for both images.
+            both = self.encoder(torch.cat([image, goal_image], dim=0))
+            features, goal = both[:batch], self.goal_embedding(both[batch:])
+        onehot = torch.zeros(batch, self.n_skills, dtype=image.dtype, device=image.device)
+        onehot[:, skill] = 1.0
+        span = self.workspace_high - self.workspace_low
+        start_normalised = (start - self.workspace_low) / span * 2.0 - 1.0
+        out = self.head(torch.cat([features, goal, onehot, start_normalised], dim=-1))
+        goal_position = self.workspace_low + span * torch.sigmoid(out[:, :3])
+        duration = duration_prior * torch.exp(self.log_duration_range * torch.tanh(out[:, 3]))
+        return goal_position, duration

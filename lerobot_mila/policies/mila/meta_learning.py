@@ -1,0 +1,109 @@
+"""MiLa's learning step (paper's Algorithm 1): plan a whole demo subtask by subtask, score the
+concatenated DMP rollouts against the unsegmented demo with Eq. 6, and MAML around it.
+
+The network is evaluated functionally (torch.func.functional_call) with an explicit parameter
+dict, so the inner step produces adapted parameters phi = theta - alpha * grad L(theta, d_tr)
+as tensors that stay in the autograd graph (second order) or are cut from it (first order).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from torch.func import functional_call
+
+from lerobot_mila.primitives import SkillRepertoire, covariance_weighted_loss
+
+from .episode_index import Demo
+from .high_level import HighLevelPolicy
+
+Params = dict[str, torch.Tensor]
+
+
+@dataclass
+class Plan:
+    """Task parameters of every subtask of one demo: xi0, g (C, 3), tau (C,), and the frame
+    each subtask's glance saw."""
+
+    start: torch.Tensor
+    goal: torch.Tensor
+    duration: torch.Tensor
+    frames: list[int]
+
+
+def plan_demo(net: HighLevelPolicy, params: Params, repertoire: SkillRepertoire, demo: Demo, *,
+              use_goal_image: bool) -> Plan:
+    """Subtask c looks at the frame at the predicted end of subtask c-1 (round(t_c / dt)); its
+    start is the measured end-effector position (c = 1) or the previous goal. The frame choice is
+    discrete (no gradient); durations get their gradient from Eq. 6 itself."""
+    dt = repertoire.dt
+    goal_image = demo.goal_image() if use_goal_image else None
+    start = demo.start.unsqueeze(0)
+    elapsed = 0.0
+    starts, goals, durations, frames = [], [], [], []
+    for skill in range(repertoire.n_skills):
+        index = min(int(round(elapsed / dt)), len(demo) - 1)
+        goal, duration = functional_call(
+            net, params, (demo.frame(index), skill, start, repertoire.duration_mean[skill]),
+            {"goal_image": goal_image},
+        )
+        starts.append(start[0])
+        goals.append(goal[0])
+        durations.append(duration[0])
+        frames.append(index)
+        start = goal
+        elapsed += float(duration.detach())
+    return Plan(torch.stack(starts), torch.stack(goals), torch.stack(durations), frames)
+
+
+def plan_loss(repertoire: SkillRepertoire, plan: Plan, demo: Demo, *, identity_covariance: bool,
+              scale: float) -> torch.Tensor:
+    """Eq. 6 (gamma_c from the skill specs) between the concatenated rollouts and the demo."""
+    loss = covariance_weighted_loss(
+        repertoire, plan.start.unsqueeze(0), plan.goal.unsqueeze(0), plan.duration.unsqueeze(0),
+        demo.trajectory.unsqueeze(0).to(plan.goal.dtype), identity_covariance=identity_covariance,
+    )
+    return loss * scale
+
+
+def duration_loss(plan: Plan, demo: Demo, dt: float) -> torch.Tensor:
+    """((sum_c tau_c - T) / T)^2, T the demo's length in seconds (known without segmentation)."""
+    length = (len(demo) - 1) * dt
+    return ((plan.duration.sum() - length) / length) ** 2
+
+
+def demo_loss(net, params, repertoire, demo, config, *, use_goal_image: bool) -> tuple[torch.Tensor, Plan]:
+    plan = plan_demo(net, params, repertoire, demo, use_goal_image=use_goal_image)
+    loss = plan_loss(repertoire, plan, demo, identity_covariance=config.identity_covariance,
+                     scale=config.effective_loss_scale)
+    if config.duration_loss_weight > 0:
+        loss = loss + config.duration_loss_weight * duration_loss(plan, demo, repertoire.dt)
+    return loss, plan
+
+
+def adapt(net: HighLevelPolicy, params: Params, repertoire, demo: Demo, config, *, steps: int,
+          create_graph: bool) -> tuple[Params, list[float]]:
+    """Inner MAML steps on `demo` (with its goal image). Returns the adapted parameters and the
+    inner loss before each step."""
+    names = net.inner_parameter_names(config.adapt_scope)
+    losses = []
+    for _ in range(steps):
+        loss, _ = demo_loss(net, params, repertoire, demo, config, use_goal_image=True)
+        losses.append(float(loss.detach()))
+        grads = torch.autograd.grad(loss, [params[n] for n in names], create_graph=create_graph, allow_unused=True)
+        updated = dict(params)
+        for name, grad in zip(names, grads, strict=True):
+            if grad is not None:
+                # First order: the step's value is kept, its dependence on theta is not.
+                updated[name] = params[name] - config.inner_lr * (grad if create_graph else grad.detach())
+        params = updated
+    return params, losses
+
+
+def goal_error(plan: Plan, demo: Demo, dt: float) -> torch.Tensor:
+    """Mean distance (m) between each predicted goal and where the demo is at that subtask's
+    predicted end: a person can read it without knowing Sigma."""
+    ends = torch.cumsum(plan.duration.detach(), 0)
+    index = torch.clamp(torch.round(ends / dt).long(), max=len(demo) - 1)
+    return (plan.goal.detach() - demo.trajectory[index]).norm(dim=-1).mean()

@@ -1,0 +1,86 @@
+"""Acting: one glance per subtask, then the DMP closed-loop from the measured state.
+
+Per env row the executor keeps the active skill, the time since its glance and its task
+parameters (xi0, g, tau). Between glances no image is read, so an occluded camera mid-subtask
+changes nothing, and each step solves the DMP's transformation system from the measured
+end-effector position and velocity, so after a push on the arm it re-converges to the same g.
+A skill runs for tau and then ends as soon as the arm is within `goal_tolerance_m` of g (or
+`max_overrun_s` after tau at the latest: the arm tracks the DMP with some lag, and closing the
+gripper a centimetre above the object misses it); it then holds its goal with the skill's
+end-of-skill gripper command for a settle time (the gripper closes on the object / opens above
+the basket), then the next glance.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+
+from lerobot_mila.primitives import SkillRepertoire
+
+
+@dataclass
+class RowState:
+    skill: int = -1  # -1: no plan yet
+    elapsed: float = 0.0  # seconds since the skill's glance
+    z: float = 0.0  # DMP normalised time
+    start: torch.Tensor | None = None
+    goal: torch.Tensor | None = None
+    duration: float = 1.0
+    previous_position: torch.Tensor | None = None
+    ended_at: float | None = None  # elapsed time when the skill ended (gripper switched)
+
+
+class SubtaskExecutor:
+    def __init__(self, repertoire: SkillRepertoire, dt: float, settle_s: float, goal_tolerance_m: float = 0.01,
+                 max_overrun_s: float = 1.5):
+        self.repertoire = repertoire
+        self.dt = float(dt)
+        self.settle_s = float(settle_s)
+        self.goal_tolerance_m = float(goal_tolerance_m)
+        self.max_overrun_s = float(max_overrun_s)
+        self.rows: list[RowState] = []
+
+    def reset(self) -> None:
+        self.rows = []
+
+    def ensure_rows(self, batch: int) -> None:
+        if len(self.rows) != batch:
+            self.rows = [RowState() for _ in range(batch)]
+
+    def next_skill_needed(self, row: int) -> int | None:
+        """The skill whose glance is due at this step for `row`, or None."""
+        state = self.rows[row]
+        if state.skill < 0:
+            return 0
+        last = self.repertoire.n_skills - 1
+        if state.skill < last and state.ended_at is not None and state.elapsed >= state.ended_at + self.settle_s - 1e-9:
+            return state.skill + 1
+        return None
+
+    def set_plan(self, row: int, skill: int, start: torch.Tensor, goal: torch.Tensor, duration: float) -> None:
+        state = self.rows[row]
+        state.skill, state.elapsed, state.z, state.ended_at = int(skill), 0.0, 0.0, None
+        state.start, state.goal, state.duration = start.detach().double(), goal.detach().double(), float(duration)
+
+    def act(self, row: int, position: torch.Tensor) -> torch.Tensor:
+        """Action (4,) = DMP target xyz from the measured position, gripper of the skill."""
+        state = self.rows[row]
+        position = position.detach().double()
+        velocity = (torch.zeros_like(position) if state.previous_position is None
+                    else (position - state.previous_position) / self.dt)
+        state.previous_position = position
+        target, _, z = self.repertoire.step(
+            position, velocity, torch.tensor(state.z, dtype=torch.float64), state.start, state.goal,
+            torch.tensor(state.duration, dtype=torch.float64), self.dt, skill=state.skill,
+        )
+        if state.ended_at is None and state.elapsed >= state.duration - 1e-9:
+            arrived = float(torch.linalg.norm(position - state.goal)) <= self.goal_tolerance_m
+            if arrived or state.elapsed >= state.duration + self.max_overrun_s - 1e-9:
+                state.ended_at = state.elapsed
+        spec = self.repertoire.specs[state.skill]
+        gripper = spec.gripper_during if state.ended_at is None else spec.gripper_at_end
+        state.z = float(z)
+        state.elapsed += self.dt
+        return torch.cat([target, torch.tensor([gripper], dtype=torch.float64)])

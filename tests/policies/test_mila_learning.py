@@ -1,0 +1,131 @@
+"""Learning: the meta-loss falls, an inner step helps the train demo, every parameter learns,
+and NoWeight is exactly the identity-covariance loss."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from policy_datasets import make_training_policy
+
+from lerobot_mila.policies.mila.meta_learning import adapt, demo_loss, duration_loss, plan_demo, plan_loss
+from lerobot_mila.primitives import covariance_weighted_loss
+
+
+def frame_batch(policy, episodes):
+    """What LeRobot's sampler gives forward: single frames naming their episode."""
+    return {"episode_index": torch.tensor(episodes)}
+
+
+def test_meta_loss_falls_within_a_few_dozen_steps(training_policy):
+    policy = training_policy
+    optimizer = torch.optim.Adam(policy.get_optim_params(), lr=3e-3)
+    episodes = policy.episodes.episodes
+    rng = np.random.default_rng(0)
+    losses = []
+    for _ in range(40):
+        batch = frame_batch(policy, rng.choice(episodes, size=2).tolist())
+        loss, metrics = policy.forward(batch)
+        optimizer.zero_grad()
+        loss.backward()
+        optimizer.step()
+        losses.append(float(loss.detach()))
+    first, last = np.mean(losses[:5]), np.mean(losses[-5:])
+    assert last < 0.6 * first, f"meta-loss went {first:.4f} -> {last:.4f}"
+    for key in ("outer_loss", "inner_loss", "goal_error_m", "duration_pred_s", "demo_length_s", "tau_reach_s"):
+        assert np.isfinite(metrics[key])
+
+
+@pytest.mark.parametrize("policy_type", ["mila", "mila_noweight"])
+def test_one_inner_step_lowers_the_train_demo_loss(policy_datasets, frame_cache_dir, policy_type):
+    policy = make_training_policy(policy_datasets, frame_cache_dir, policy_type)
+    config = policy.config
+    theta = dict(policy.net.named_parameters())
+    for episode in policy.episodes.episodes:
+        demo = policy.episodes.demo(episode)
+        before, _ = demo_loss(policy.net, theta, policy.repertoire, demo, config, use_goal_image=True)
+        phi, _ = adapt(policy.net, theta, policy.repertoire, demo, config, steps=1, create_graph=False)
+        after, _ = demo_loss(policy.net, phi, policy.repertoire, demo, config, use_goal_image=True)
+        before, after = float(before.detach()), float(after.detach())
+        assert after < before, f"episode {episode}: {before:.4f} -> {after:.4f}"
+
+
+@pytest.mark.parametrize("first_order", [False, True])
+def test_every_parameter_gets_a_gradient(policy_datasets, frame_cache_dir, first_order):
+    policy = make_training_policy(policy_datasets, frame_cache_dir, first_order=first_order)
+    loss, _ = policy.forward(frame_batch(policy, [0, 2]))
+    loss.backward()
+    missing = [n for n, p in policy.net.named_parameters() if p.grad is None or not torch.isfinite(p.grad).all()
+               or float(p.grad.abs().sum()) == 0.0]
+    if first_order:
+        # The goal-image embedding is used only in the inner step (the outer one sees z0), and
+        # first-order MAML cuts the outer gradient's path through the inner step: by design it
+        # gets nothing. Second order (the default) trains it.
+        assert sorted(missing) == ["goal_embedding.bias", "goal_embedding.weight"]
+    else:
+        assert not missing, f"no gradient for {missing}"
+    # The repertoire is fitted once from the skills dataset, never trained.
+    assert not any(p.requires_grad for p in policy.repertoire.parameters())
+
+
+def test_second_order_differs_from_first_order(policy_datasets, frame_cache_dir):
+    grads = []
+    for first_order in (False, True):
+        policy = make_training_policy(policy_datasets, frame_cache_dir, first_order=first_order, seed=1)
+        policy._pairing_rng = np.random.default_rng(5)
+        loss, _ = policy.forward(frame_batch(policy, [1]))
+        loss.backward()
+        grads.append(policy.net.head[0].weight.grad.clone())
+    assert not torch.allclose(grads[0], grads[1])
+
+
+def test_noweight_is_the_identity_covariance_loss(policy_datasets, frame_cache_dir):
+    from lerobot.policies.factory import get_policy_class
+
+    noweight = make_training_policy(policy_datasets, frame_cache_dir, "mila_noweight", seed=3)
+    assert noweight.config.identity_covariance and get_policy_class("mila_noweight") is type(noweight)
+    weighted = make_training_policy(policy_datasets, frame_cache_dir, "mila", seed=3)
+    demo = noweight.episodes.demo(0)
+    plan = plan_demo(noweight.net, dict(noweight.net.named_parameters()), noweight.repertoire, demo,
+                     use_goal_image=True)
+    expected = covariance_weighted_loss(noweight.repertoire, plan.start[None], plan.goal[None], plan.duration[None],
+                                        demo.trajectory[None], identity_covariance=True)
+    got = plan_loss(noweight.repertoire, plan, demo, identity_covariance=noweight.config.identity_covariance,
+                    scale=noweight.config.effective_loss_scale)
+    torch.testing.assert_close(got, expected * noweight.config.effective_loss_scale)
+    # The flag is what differs: the same network and plan under MiLa's covariance give another loss.
+    with_sigma = plan_loss(weighted.repertoire, plan, demo, identity_covariance=weighted.config.identity_covariance,
+                           scale=weighted.config.effective_loss_scale)
+    assert not torch.allclose(got, with_sigma)
+    # demo_loss is that plus the same duration term for both (see MilaConfig.duration_loss_weight).
+    total, _ = demo_loss(noweight.net, dict(noweight.net.named_parameters()), noweight.repertoire, demo,
+                         noweight.config, use_goal_image=True)
+    torch.testing.assert_close(total, got + noweight.config.duration_loss_weight * duration_loss(plan, demo, 0.1))
+    # And through forward: the same pairs give the identity loss for NoWeight.
+    for policy in (noweight, weighted):
+        policy._pairing_rng = np.random.default_rng(0)
+    loss_noweight, _ = noweight.forward(frame_batch(noweight, [0]))
+    loss_weighted, _ = weighted.forward(frame_batch(weighted, [0]))
+    assert not torch.allclose(loss_noweight, loss_weighted)
+
+
+def test_forward_never_reads_the_privileged_subtask_index(training_policy):
+    # A batch carrying a corrupted subtask_index gives the very same loss.
+    policy = training_policy
+    policy._pairing_rng = np.random.default_rng(0)
+    clean, _ = policy.forward({"episode_index": torch.tensor([0, 3])})
+    policy._pairing_rng = np.random.default_rng(0)
+    corrupted, _ = policy.forward({"episode_index": torch.tensor([0, 3]), "subtask_index": torch.tensor([[7], [9]])})
+    torch.testing.assert_close(clean, corrupted)
+
+
+def test_each_subtask_sees_the_frame_at_the_predicted_end_of_the_previous(training_policy):
+    policy = training_policy
+    demo = policy.episodes.demo(1)
+    plan = plan_demo(policy.net, dict(policy.net.named_parameters()), policy.repertoire, demo, use_goal_image=True)
+    ends = torch.cumsum(plan.duration.detach(), 0)[:-1]
+    expected = [0] + [min(int(round(float(t) / 0.1)), len(demo) - 1) for t in ends]
+    assert plan.frames == expected
+    # Continuity: each later subtask starts at the previous goal; the first at the measured ee.
+    torch.testing.assert_close(plan.start[0], demo.start)
+    torch.testing.assert_close(plan.start[1:], plan.goal[:-1])
