@@ -10,6 +10,9 @@ Measured, per training step at batch size B (every number a median over steps):
   frames/video the same frames decoded from the videos on every step (no cache)
   window      one sample with a symmetric delta window of the image over the episode
               (the alternative of delta indices with padding), per sample
+  select_action  the policy acting in the occlusion env (one episode, --act-steps steps, LeRobot's
+              processors as in lerobot-eval): a glance step (reads the image, predicts goal and
+              duration) against a plain step (DMP step from the measured state only)
 
     python -m benchmarks.bench_mila                       (tiny datasets recorded in a temp dir)
     python -m benchmarks.bench_mila --train-root DIR --train-repo ID --skills-root DIR --skills-repo ID
@@ -48,6 +51,7 @@ def run(workdir: Path) -> None:
     parser.add_argument("--batch", type=int, default=8)
     parser.add_argument("--steps", type=int, default=10)
     parser.add_argument("--image-size", type=int, default=64)
+    parser.add_argument("--act-steps", type=int, default=150, help="env steps for the select_action latency")
     args = parser.parse_args()
     torch.set_num_threads(1)
 
@@ -74,7 +78,7 @@ def run(workdir: Path) -> None:
     start = time.perf_counter()
     policy = make_policy(config, ds_meta=dataset.meta)
     build_s = time.perf_counter() - start
-    preprocessor, _ = make_pre_post_processors(config, dataset_stats=dataset.meta.stats)
+    preprocessor, postprocessor = make_pre_post_processors(config, dataset_stats=dataset.meta.stats)
     optimizer = torch.optim.Adam(policy.get_optim_params(), lr=1e-3)
     loader = iter(torch.utils.data.DataLoader(dataset, batch_size=args.batch, shuffle=True, num_workers=0,
                                               drop_last=True))
@@ -135,6 +139,28 @@ def run(workdir: Path) -> None:
     print(f"  same frames decoded from video      {video_s * 1e3:8.1f} ms   ({video_s / mmap_s:.0f}x the cache)")
     print(f"  one delta-window sample ({2 * longest + 1} frames)  {window_s * 1e3:8.1f} ms   "
           f"(x{args.batch} per step = {window_s * args.batch / max(loader_s, 1e-9):.0f}x the single-frame loader)")
+
+    latency = select_action_latency(policy, config, preprocessor, postprocessor, args)
+    print(f"  select_action, glance step          {latency['glance_ms']:8.1f} ms   ({latency['glance_steps']} steps)")
+    print(f"  select_action, plain step           {latency['plain_ms']:8.2f} ms   ({latency['plain_steps']} steps)")
+
+
+def select_action_latency(policy, config, preprocessor, postprocessor, args) -> dict:
+    """Median select_action time at glance and plain steps over one occlusion episode (meta-parameters)."""
+    from lerobot.envs.factory import make_env_config, make_env_pre_post_processors
+
+    from lerobot_mila.envs import MilaPandaEnv
+    from lerobot_mila.policy_rollout import LoadedPolicy, latency_ms, run_policy_episode
+
+    policy.eval()
+    env_cfg = make_env_config("mila_panda", task="occlusion", observation_height=args.image_size,
+                              observation_width=args.image_size)
+    env_pre, env_post = make_env_pre_post_processors(env_cfg=env_cfg, policy_cfg=config)
+    env = MilaPandaEnv(task="occlusion", object_set="test", image_height=args.image_size, image_width=args.image_size)
+    loaded = LoadedPolicy(policy, preprocessor, postprocessor, env_pre, env_post)
+    episode = run_policy_episode(loaded, env, seed=0, max_steps=args.act_steps, variant="occlusion")
+    env.close()
+    return latency_ms([episode])
 
 
 if __name__ == "__main__":
