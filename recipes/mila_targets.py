@@ -115,8 +115,10 @@ def report(rows: list[dict], bench: dict, train_info: dict, args) -> str:
             lines.append(f"- {row['variant']}: success {row['pc_success']:.0f}% (target >= {target:.0f}%): "
                          f"{'met' if ok else 'NOT met'}")
     worst = max((row.get("pc_misplaced", float("nan")) for row in rows), default=float("nan"))
-    lines.append(f"- misplacement at most {MAX_MISPLACED_PC:.0f}%: worst variant {worst:.0f}%: "
-                 f"{'met' if worst <= MAX_MISPLACED_PC else 'NOT met'}")
+    # Misplacement counts among successes: with none, a 0% says nothing about placing.
+    verdict = ("not assessed (no success)" if not any(row["pc_success"] > 0 for row in rows)
+               else "met" if worst <= MAX_MISPLACED_PC else "NOT met")
+    lines.append(f"- misplacement at most {MAX_MISPLACED_PC:.0f}%: worst variant {worst:.0f}%: {verdict}")
     minutes = train_info["wall_s"] / 60
     lines.append(f"- training <= {MAX_TRAIN_MINUTES:.0f} min on this CPU: {minutes:.1f} min "
                  f"({train_info['steps']} steps, batch {train_info['batch_size']}): "
