@@ -116,7 +116,6 @@ class MilaPandaEnv(gym.Env):
         )
         self.object: ObjectSpec = self.objects[0]
         self.task_description = self.object.task_description
-        self.task = self.task_description
         self.layout: Layout | None = None
         self._frame: np.ndarray | None = None
 
@@ -179,7 +178,6 @@ class MilaPandaEnv(gym.Env):
         else:
             self.object = self.objects[int(layout_rng.integers(len(self.objects)))]
         self.task_description = self.object.task_description
-        self.task = self.task_description
         self.layout = sample_layout(layout_rng, self.object)
 
         m, d, ids = self.model, self.data, self.ids
@@ -309,6 +307,11 @@ class MilaPandaEnv(gym.Env):
         update_task_state(
             self._state, self.data, self.ids, geom, self._gripper_cmd, self.layout.marker_xy, self.object.half_height
         )
+
+    @property
+    def task(self) -> str:
+        """LeRobot looks for both `task` and `task_description`; they are the same string."""
+        return self.task_description
 
     @property
     def occluder_visible(self) -> bool:

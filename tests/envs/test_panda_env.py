@@ -9,7 +9,7 @@ from gymnasium.utils.env_checker import check_env
 
 from lerobot_mila.data.rollout import run_expert_episode
 from lerobot_mila.envs import VARIANTS, WORKSPACE, MilaPandaEnv, MilaPandaEnvConfig, gym_id_for
-from lerobot_mila.envs.disturbances import OcclusionPass, Push
+from lerobot_mila.envs.disturbances import OcclusionPass, Push, _coverage_height
 from lerobot_mila.envs.objects import ObjectSetError, load_object_set
 
 SMALL = dict(image_height=64, image_width=64)
@@ -93,7 +93,7 @@ def test_occlusion_hides_a_measurable_share_of_the_view():
     clear = env.render().copy()
     shares = {}
     for coverage in (0.2, 1.0):
-        height = 0.30 + coverage * (1.15 - 0.10 - 0.30)
+        height = _coverage_height(coverage)
         env._occlusion.passes = [
             OcclusionPass(start=0.0, enter=np.array([1.3, 0.0, height]), dwell=np.array([0.45, 0.0, height]), yaw=np.pi, duration=5.0)
         ]

@@ -41,21 +41,20 @@ def skills_dataset(policy_datasets, root, keep: dict[str, int]):
     return root
 
 
-def test_skills_dataset_missing_a_skill(policy_datasets, frame_cache_dir, tmp_path):
-    root = skills_dataset(policy_datasets, tmp_path / "skills", {"place": 0})
+@pytest.mark.parametrize(
+    "demos, expected",
+    [
+        ({"place": 0}, ["'place'", "'skill: place'", "Record demos of that skill"]),
+        ({"push": 2}, ["2 demo(s) of skill 'push'", "at least 3", "record more demos"]),
+    ],
+    ids=["missing_a_skill", "too_few_demos"],
+)
+def test_bad_skills_dataset(policy_datasets, frame_cache_dir, tmp_path, demos, expected):
+    root = skills_dataset(policy_datasets, tmp_path / "skills", demos)
     with pytest.raises(MilaDataError) as err:
         make_training_policy(policy_datasets, frame_cache_dir, skills_root=str(root))
     message = str(err.value)
-    for word in [SKILLS_REPO, "'place'", "'skill: place'", "Record demos of that skill"]:
-        assert word in message, message
-
-
-def test_skills_dataset_with_too_few_demos(policy_datasets, frame_cache_dir, tmp_path):
-    root = skills_dataset(policy_datasets, tmp_path / "skills", {"push": 2})
-    with pytest.raises(MilaDataError) as err:
-        make_training_policy(policy_datasets, frame_cache_dir, skills_root=str(root))
-    message = str(err.value)
-    for word in [SKILLS_REPO, "2 demo(s) of skill 'push'", "at least 3", "record more demos"]:
+    for word in [SKILLS_REPO, *expected]:
         assert word in message, message
 
 
