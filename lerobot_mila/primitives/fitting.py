@@ -89,8 +89,10 @@ def _derivatives(demo: np.ndarray, dt: float, window: int) -> tuple[np.ndarray, 
 
 
 def _ridge_solve(design: torch.Tensor, amplitude: torch.Tensor, target: torch.Tensor,
-                 amplitude_eps: float, sample_weight: torch.Tensor | None = None) -> torch.Tensor:
+                 amplitude_eps: float, sample_weight: torch.Tensor | None = None,
+                 tied_dims: tuple[tuple[int, ...], ...] = ()) -> torch.Tensor:
     """Per dimension d: argmin_w sum_j c_j (a_d G_j w - r_jd)^2 + eps^2 (tr(G^T C G)/H) |w|^2.
+    Each group in `tied_dims` shares one w, fitted to the sum of its dimensions' criteria.
 
     design G (N, H); amplitude a (D,); target r (N, D); sample weights c (N,). Returns W (D, H).
     """
@@ -106,18 +108,29 @@ def _ridge_solve(design: torch.Tensor, amplitude: torch.Tensor, target: torch.Te
     eye = torch.eye(n_basis, dtype=design.dtype)
     lhs = amplitude[:, None, None] ** 2 * gram + ridge[:, None, None] * eye
     rhs = amplitude[:, None] * (design.transpose(-1, -2) @ target.T.unsqueeze(-1)).squeeze(-1)
+    for group in tied_dims:
+        # Summed normal equations: the dimensions of the group share one profile, weighted by
+        # their amplitudes, so the one that actually moves decides its shape.
+        index = list(group)
+        lhs[index] = lhs[index].sum(0) - (len(index) - 1) * ridge[index].mean() * eye
+        rhs[index] = rhs[index].sum(0)
     return torch.linalg.solve(lhs, rhs)
 
 
 def fit_dmp(demo, dt: float, config: DMPConfig = DMPConfig(), *, method: str = "position",
             amplitude_eps: float = 3e-3, end_weight: float = 1.0, derivative_window: int = 7,
-            basis: DMPBasis | None = None) -> tuple[DMP, FitReport]:
+            basis: DMPBasis | None = None, tied_dims=()) -> tuple[DMP, FitReport]:
     """Fit a DMP to one demonstration (N, D) sampled every dt seconds.
 
     Returns the DMP (weights (D, H), float64) and a FitReport with its reproduction errors.
     The start, goal and duration of the demo are in the report (they are what the DMP is
-    rolled out with to reproduce it).
+    rolled out with to reproduce it). `tied_dims`, e.g. ((0, 1),), gives the dimensions of each
+    group one shared profile P, so X = g + (xi0 - g) P keeps those coordinates on the straight
+    line from xi0 to g whatever its direction (a push fitted going along x still goes straight
+    when the new goal lies along y); untied, each axis keeps the demo's own timing and a path
+    that was straight in the demo bends when the direction changes.
     """
+    tied_dims = _check_tied_dims(tied_dims, as_demo(demo).shape[1])
     if method not in FIT_METHODS:
         raise ValueError(f"method must be one of {FIT_METHODS}, got {method!r}")
     if not end_weight >= 0:
@@ -144,18 +157,26 @@ def fit_dmp(demo, dt: float, config: DMPConfig = DMPConfig(), *, method: str = "
         target = amplitude[None, :] * free[:, None] - (y - goal)
         sample_weight = torch.ones(n, dtype=torch.float64)
         sample_weight[-1] += end_weight * n
-        weights = _ridge_solve(psi, amplitude, target, amplitude_eps, sample_weight)
+        weights = _ridge_solve(psi, amplitude, target, amplitude_eps, sample_weight, tied_dims)
     else:
         vel, acc = (torch.from_numpy(a) for a in _derivatives(demo, dt, derivative_window))
         kp, kv = config.kp, config.kv
         target = (tau ** 2) * acc + kv * tau * vel - kp * (goal - y)
         s = basis.phase(z)
         design = s[:, None] * basis.normalised_basis(s)
-        weights = _ridge_solve(design, goal - start, target, amplitude_eps)
+        weights = _ridge_solve(design, goal - start, target, amplitude_eps, tied_dims=tied_dims)
 
     dmp = DMP.from_weights(weights, config).double()
     report = evaluate_fit(dmp, demo, dt, method=method, amplitude_eps=amplitude_eps)
     return dmp, report
+
+
+def _check_tied_dims(tied_dims, dim: int) -> tuple[tuple[int, ...], ...]:
+    groups = tuple(tuple(int(d) for d in group) for group in tied_dims)
+    flat = [d for group in groups for d in group]
+    if any(not 0 <= d < dim for d in flat) or len(set(flat)) != len(flat) or any(len(g) < 2 for g in groups):
+        raise ValueError(f"tied_dims must be disjoint groups of >= 2 dimensions among 0..{dim - 1}, got {tied_dims}")
+    return groups
 
 
 def evaluate_fit(dmp: DMP, demo, dt: float, *, method: str = "", amplitude_eps: float = 3e-3) -> FitReport:

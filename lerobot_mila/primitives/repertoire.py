@@ -149,12 +149,13 @@ class SkillRepertoire(nn.Module):
     def from_demos(cls, skill_specs, demos_per_skill: Mapping[str, Sequence[np.ndarray]], dt: float = 0.1,
                    dmp_config: DMPConfig = DMPConfig(), n_components: int = 8, eig_floor: float = 1e-6,
                    fit_method: str = "position", amplitude_eps: float = 3e-3, gating: str = "time",
-                   random_state: int = 0) -> "SkillRepertoire":
+                   random_state: int = 0, tied_dims=()) -> "SkillRepertoire":
         """Fit every skill from its demos (each (T_k, D), sampled every dt seconds).
 
         demos_per_skill[name][0] fits the skill's DMP; demos_per_skill[name][1:] (at least 2,
         5-6 recommended) fit its covariance function. All demos count for the duration
-        statistics (duration_mean, duration_std), a prior for the policy's tau.
+        statistics (duration_mean, duration_std), a prior for the policy's tau. `tied_dims`
+        (see `fit_dmp`) is applied to every skill.
         """
         specs = parse_skill_specs(skill_specs)
         dt = check_dt(dt)
@@ -177,7 +178,8 @@ class SkillRepertoire(nn.Module):
                 )
             checked = [as_demo(d, f"skill {spec.name!r} demo {i}", dim=dim) for i, d in enumerate(demos)]
             dim = checked[0].shape[1]
-            dmp, report = fit_dmp(checked[0], dt, dmp_config, method=fit_method, amplitude_eps=amplitude_eps)
+            dmp, report = fit_dmp(checked[0], dt, dmp_config, method=fit_method, amplitude_eps=amplitude_eps,
+                                  tied_dims=tied_dims)
             covariance = SkillCovariance.from_demos(checked[1:], n_components=n_components, eig_floor=eig_floor,
                                                     gating=gating, random_state=random_state)
             durations = np.array([(d.shape[0] - 1) * dt for d in checked])

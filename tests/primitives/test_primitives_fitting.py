@@ -125,3 +125,33 @@ def test_bad_demonstrations_raise_value_errors_that_say_what_is_wrong():
         fit_dmp(demo, DT, method="magic")
     with pytest.raises(ValueError, match="at least 5 samples to estimate accelerations"):
         fit_dmp(demo[:4], DT, DMPConfig(n_basis=3), method="forcing")
+
+
+def straight_push_along_x() -> np.ndarray:
+    """A push along x at constant y and height, with 0.5 mm of wobble in y and z."""
+    rng = np.random.default_rng(2)
+    demo = minimum_jerk([0.60, -0.20, 0.02], [0.75, -0.20, 0.02], 20)
+    demo[1:-1, 1:] += rng.normal(0.0, 5e-4, (18, 2))
+    return demo
+
+
+def largest_distance_from_the_straight_line(dmp, xi0, g) -> float:
+    path = dmp.rollout(xi0, g, torch.tensor(1.9, dtype=F64), torch.linspace(0, 3, 80, dtype=F64))
+    direction = (g - xi0)[:2] / (g - xi0)[:2].norm()
+    offset = path[:, :2] - xi0[:2]
+    return float((offset[:, 0] * direction[1] - offset[:, 1] * direction[0]).abs().max())
+
+
+def test_tied_horizontal_axes_keep_a_push_straight_in_a_new_direction():
+    """Per-axis scaling gives y (which did not move in the demo) the unforced profile, so a
+    diagonal push bends by centimetres; one profile shared by x and y keeps it on the line."""
+    demo = straight_push_along_x()
+    xi0, g = torch.tensor([0.5, 0.0, 0.02], dtype=F64), torch.tensor([0.6, 0.1, 0.02], dtype=F64)
+    untied, untied_report = fit_dmp(demo, DT)
+    tied, tied_report = fit_dmp(demo, DT, tied_dims=((0, 1),))
+    assert torch.equal(tied.weights[0], tied.weights[1])
+    assert tied_report.rmse < 1e-3 and abs(tied_report.rmse - untied_report.rmse) < 1e-4
+    assert largest_distance_from_the_straight_line(untied, xi0, g) > 0.03
+    assert largest_distance_from_the_straight_line(tied, xi0, g) < 1e-3
+    with pytest.raises(ValueError, match="tied_dims must be disjoint groups"):
+        fit_dmp(demo, DT, tied_dims=((0, 3),))
