@@ -126,12 +126,30 @@ def _finger_support(direction_xy: np.ndarray) -> float:
     return GRIPPER_FINGER_HALF[0] * abs(direction_xy[0]) + GRIPPER_FINGER_HALF[1] * abs(direction_xy[1])
 
 
+class Primitive(IntEnum):
+    """The motion primitives the demonstrations are cut into for the skills dataset. The push
+    skill is two primitives: moving behind the basket (APPROACH) and pushing it (PUSH). A DMP
+    scales each axis of its demo by (g - xi0); one DMP from above the basket to the pushed end
+    would have to go back by a fixed clearance and then forward by a push distance that varies
+    from episode to episode, which no single scaling reproduces. Each half is a shape a DMP
+    generalises: up-over-down to a point behind the basket, then a straight push."""
+
+    REACH = 0
+    PLACE = 1
+    APPROACH = 2
+    PUSH = 3
+    RETRACT = 4  # lifting off the pushed basket at the end: no skill of its own, left out of skill demos
+
+
 class ScriptedDemonstrator:
     """``act(state)`` maps the env's ``privileged_state()`` to an action; ``skill`` tells which
-    skill the action belongs to (the segmentation that only baselines may use)."""
+    skill the action belongs to, ``primitive`` which motion primitive (the segmentations that
+    only baselines and the skills dataset may use)."""
 
     GRASP_TIMEOUT = 15  # steps to wait for a grasp before opening and trying again
     GOAL_TOLERANCE = 0.008  # basket centre to marker centre at which the push stops
+    FREEZE_DISTANCE = 0.025  # basket centre to marker centre below which the push direction is kept
+    SLOWDOWN = 0.3  # per step, the push advances at most this share of what remains (the basket slides on)
 
     def __init__(self, seed: int = 0):
         self.rng = np.random.default_rng(seed)
@@ -147,6 +165,19 @@ class ScriptedDemonstrator:
         self.phase = "plan"
         self.steps = 0
         self.attempts = 0
+        self.pushing_started = False
+        self.push_direction: np.ndarray | None = None
+
+    @property
+    def primitive(self) -> Primitive:
+        """Once the basket has been touched, a re-approach after it slid away belongs to the push."""
+        if self.skill == Skill.DONE:
+            return Primitive.RETRACT
+        if self.skill == Skill.REACH:
+            return Primitive.REACH
+        if self.skill == Skill.PLACE:
+            return Primitive.PLACE
+        return Primitive.PUSH if self.pushing_started else Primitive.APPROACH
 
     # ------------------------------------------------------------------ one step
     def act(self, state: dict) -> np.ndarray:
@@ -242,12 +273,20 @@ class ScriptedDemonstrator:
             self._switch(Skill.REACH)  # the release missed the basket: pick the object up again
             return
         to_goal = marker - basket[:2]
+        if self.phase == "plan" or self.push_direction is None or float(np.linalg.norm(to_goal)) > self.FREEZE_DISTANCE:
+            # Steer at the marker, but freeze the direction for the last few centimetres: there it
+            # would swing with every millimetre the basket drifts and the hand would lose it.
+            self.push_direction = to_goal / max(float(np.linalg.norm(to_goal)), 1e-9)
+        u = self.push_direction
+        remaining = float(to_goal @ u)  # still to go along the push line
         dist = float(np.linalg.norm(to_goal))
-        if dist < self.GOAL_TOLERANCE:
-            self.mover.go([(self.mover.pos + [0, 0, 0.08], True)])
-            self._switch(Skill.DONE)
-            return
-        u = to_goal / dist
+        if dist < self.GOAL_TOLERANCE or (self.phase == "pushing" and remaining < self.GOAL_TOLERANCE):
+            if dist < 2 * self.GOAL_TOLERANCE:
+                self.mover.go([(self.mover.pos + [0, 0, 0.08], True)])
+                self._switch(Skill.DONE)
+                return
+            self.phase = "plan"  # on the line's end but beside the marker: push again from the new side
+            self.push_direction = u = to_goal / dist
         offset = _basket_support(st["basket_mat"], u) + _finger_support(u)
         contact = basket[:2] - u * offset  # where the fingers touch the basket's back
         safe_z = BASKET_HEIGHT + 0.07
@@ -261,6 +300,7 @@ class ScriptedDemonstrator:
         elif self.phase == "approach":
             if self.mover.arrived:
                 self.phase = "pushing"
+                self.pushing_started = True
         elif self.phase == "pushing":
             pinch = st["ee_pos"]
             normal = np.array([-u[1], u[0]])
@@ -269,10 +309,12 @@ class ScriptedDemonstrator:
             if not behind or abs(float(rel @ normal)) > 0.05 or pinch[2] > s.push_height + 0.03:
                 self.phase = "plan"  # lost the basket (the arm was pushed?): approach again from above
                 return
-            # Walk the commanded point along the line from the basket's centre to the marker,
-            # pulling it back onto that line, and never far ahead of the hand (bounded force).
+            # Walk the commanded point along the push line through the basket's centre, pulling
+            # it back onto that line, never far ahead of the hand (bounded force), and slowing
+            # down near the end so the basket does not slide past the marker.
             cmd = self.mover.pos[:2]
-            new = cmd + u * min(s.push_speed * DT, 0.5 * dist) - normal * 0.3 * float((cmd - basket[:2]) @ normal)
+            step = min(s.push_speed * DT, self.SLOWDOWN * remaining)
+            new = cmd + u * step - normal * 0.3 * float((cmd - basket[:2]) @ normal)
             lead = float((new - pinch[:2]) @ u)
             if lead > 0.03:
                 new -= u * (lead - 0.03)

@@ -21,6 +21,7 @@ class EpisodeRecord:
     actions: list[np.ndarray] = field(default_factory=list)  # (4,)
     stages: list[int] = field(default_factory=list)  # the env's privileged stage at that frame
     skills: list[int] = field(default_factory=list)  # the demonstrator's skill for that action
+    primitives: list[int] = field(default_factory=list)  # its motion primitive (demonstrator.Primitive)
     occluded: list[bool] = field(default_factory=list)
     success: bool = False
     misplaced: bool = False
@@ -49,6 +50,7 @@ def run_expert_episode(env, seed: int, demonstrator_seed: int | None = None, opt
         record.actions.append(action)
         record.stages.append(int(info["stage"]))
         record.skills.append(int(min(demo.skill, 2)))
+        record.primitives.append(int(demo.primitive))
         record.occluded.append(bool(base.occluder_visible))
         obs, _, terminated, truncated, info = env.step(action)
         if terminated or truncated or len(record) >= base.episode_length:

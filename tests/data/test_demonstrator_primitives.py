@@ -1,0 +1,36 @@
+"""The demonstrator's motion primitives: the push skill split into approach and push."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from lerobot_mila.data.collection.segments import skill_runs
+from lerobot_mila.data.demonstrator import Primitive
+from lerobot_mila.data.rollout import run_expert_episode
+from lerobot_mila.envs import MilaPandaEnv
+from lerobot_mila.envs.scene import BASKET_OUTER_HALF
+
+
+def test_a_clean_episode_runs_each_primitive_once_and_the_approach_ends_behind_the_basket():
+    env = MilaPandaEnv(task="clean", image_height=32, image_width=32)
+    env.reset(seed=0)
+    before = env.privileged_state()  # the same seed gives the same layout below
+    basket, marker = before["basket_pos"][:2].copy(), before["marker_xy"].copy()
+    record = run_expert_episode(env, seed=0)
+    env.close()
+    assert record.success
+    primitives = np.asarray(record.primitives)
+    runs = skill_runs(primitives)
+    order = [p for p, _, _ in runs]
+    assert order[:4] == [Primitive.REACH, Primitive.PLACE, Primitive.APPROACH, Primitive.PUSH]
+    assert set(order[4:]) <= {Primitive.RETRACT}
+    # The primitives refine the skills: approach, push and retract are the push skill.
+    assert np.array_equal(np.minimum(primitives, 2), np.asarray(record.skills))
+    # The approach ends at push height, behind the basket on the line from the marker.
+    _, _, approach_end = runs[2]
+    hand = np.asarray(record.actions)[approach_end - 1, :3]
+    along = (marker - basket) / np.linalg.norm(marker - basket)
+    across = np.array([-along[1], along[0]])
+    assert hand[2] < 0.03
+    assert float((hand[:2] - basket) @ along) < -BASKET_OUTER_HALF
+    assert abs(float((hand[:2] - basket) @ across)) < 0.02
