@@ -52,11 +52,13 @@ def test_synthetic_collection_is_ordered_by_seed_round_robin(uninterrupted):
 
 def test_ctrl_c_keeps_complete_episodes_and_resume_completes_the_same_dataset(uninterrupted, two_objects, tmp_path):
     root = tmp_path / "meta"
+    # Whatever was installed before comes back (SIG_IGN when pytest runs in a background job).
+    before = signal.getsignal(signal.SIGINT)
     # A real SIGINT while the attempt of seed 2 runs: it is finished and written, then the run stops.
     with pytest.raises(CollectionInterrupted, match="--resume") as info:
         collect("meta", checkpoint_every=2, **settings(two_objects, root, _faults={2: "sigint"}))
     assert info.value.summary.status == "interrupted"
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # handlers restored
+    assert signal.getsignal(signal.SIGINT) is before  # handlers restored
     partial = load(root)
     assert partial.meta.total_episodes == 3  # seeds 0, 1, 2: complete and loadable
     np.testing.assert_array_equal(columns(root)["action"], columns(uninterrupted)["action"][: len(partial)])
