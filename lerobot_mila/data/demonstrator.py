@@ -127,8 +127,8 @@ def _finger_support(direction_xy: np.ndarray) -> float:
 
 
 class Primitive(IntEnum):
-    """The motion primitives the demonstrations are cut into for the skills dataset. The push
-    skill is two primitives: moving behind the basket (APPROACH) and pushing it (PUSH). A DMP
+    """The motion primitives a demonstration can be cut into (recipes/oracle_plans.py; the skills
+    dataset still cuts by `Skill`). The push skill is two primitives: moving behind the basket (APPROACH) and pushing it (PUSH). A DMP
     scales each axis of its demo by (g - xi0); one DMP from above the basket to the pushed end
     would have to go back by a fixed clearance and then forward by a push distance that varies
     from episode to episode, which no single scaling reproduces. Each half is a shape a DMP
