@@ -34,13 +34,12 @@ from lerobot_mila.envs import MilaPandaEnv
 from lerobot_mila.envs.task import MARKER_TOLERANCE
 from lerobot_mila.policies.mila.configuration_mila import MilaConfig
 from lerobot_mila.policies.mila.planner import SubtaskExecutor
-from lerobot_mila.primitives import SkillRepertoire, SkillSpec
+from lerobot_mila.primitives import DEFAULT_SKILL_SPECS, SkillRepertoire, SkillSpec
 from lerobot_mila.primitives.dmp import DMPConfig
 
 SEGMENTATIONS = {
-    "skills": (SkillSpec("reach", 0.0, 1.0), SkillSpec("place", 1.0, 0.0), SkillSpec("push", 0.0, 0.0)),
-    "primitives": (SkillSpec("reach", 0.0, 1.0), SkillSpec("place", 1.0, 0.0), SkillSpec("approach", 0.0, 0.0),
-                   SkillSpec("push", 0.0, 0.0)),
+    "skills": DEFAULT_SKILL_SPECS,  # reach, place, push: MiLa's default repertoire
+    "primitives": (*DEFAULT_SKILL_SPECS[:2], SkillSpec("approach", 0.0, 0.0), DEFAULT_SKILL_SPECS[2]),
 }
 TEST_SEED = 1000  # the held-out seeds of the MiLa recipes
 
@@ -71,9 +70,10 @@ def fit_from_expert(segmentation: str, demos_per_skill: int, tied: tuple, config
 def oracle_plan(record, segmentation: str, n_skills: int, dt: float) -> list[tuple[np.ndarray, float]] | None:
     """(goal, duration) of every segment's first run, or None when a segment never ran."""
     actions = np.asarray(record.actions)[:, :3]
+    runs = skill_runs(labels(record, segmentation))
     plan = []
     for skill in range(n_skills):
-        run = next((r for r in skill_runs(labels(record, segmentation)) if r[0] == skill), None)
+        run = next((r for r in runs if r[0] == skill), None)
         if run is None:
             return None
         _, start, end = run
@@ -86,7 +86,7 @@ def run_plan(env, seed: int, plan, repertoire: SkillRepertoire, config: MilaConf
     executor.ensure_rows(1)
     observation, info = env.reset(seed=seed)
     for _ in range(env.episode_length):
-        position = torch.tensor(observation["agent_pos"][8:11], dtype=torch.float64)
+        position = torch.tensor(observation["agent_pos"][list(config.ee_position_indices)], dtype=torch.float64)
         skill = executor.next_skill_needed(0)
         if skill is not None:
             goal, duration = plan[skill]
@@ -105,7 +105,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--variants", nargs="+", default=["clean"])
     parser.add_argument("--segmentation", choices=sorted(SEGMENTATIONS), default="skills")
     parser.add_argument("--tied-xy", action="store_true", help="one shared x/y profile per DMP (fit_dmp's tied_dims)")
-    parser.add_argument("--demos-per-skill", type=int, default=6)
+    parser.add_argument("--demos-per-skill", type=int, default=6,
+                        help="1 fits the DMP, the rest its covariance (8 components need about 6)")
     parser.add_argument("--output", type=Path, default=Path("outputs/oracle_plans"))
     args = parser.parse_args(argv)
     torch.set_num_threads(1)

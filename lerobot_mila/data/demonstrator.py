@@ -273,19 +273,19 @@ class ScriptedDemonstrator:
             self._switch(Skill.REACH)  # the release missed the basket: pick the object up again
             return
         to_goal = marker - basket[:2]
-        if self.phase == "plan" or self.push_direction is None or float(np.linalg.norm(to_goal)) > self.FREEZE_DISTANCE:
+        dist = float(np.linalg.norm(to_goal))
+        if self.phase == "plan" or self.push_direction is None or dist > self.FREEZE_DISTANCE:
             # Steer at the marker, but freeze the direction for the last few centimetres: there it
             # would swing with every millimetre the basket drifts and the hand would lose it.
-            self.push_direction = to_goal / max(float(np.linalg.norm(to_goal)), 1e-9)
+            self.push_direction = to_goal / max(dist, 1e-9)
         u = self.push_direction
-        remaining = float(to_goal @ u)  # still to go along the push line
-        dist = float(np.linalg.norm(to_goal))
-        if dist < self.GOAL_TOLERANCE or (self.phase == "pushing" and remaining < self.GOAL_TOLERANCE):
-            if dist < 2 * self.GOAL_TOLERANCE:
-                self.mover.go([(self.mover.pos + [0, 0, 0.08], True)])
-                self._switch(Skill.DONE)
-                return
-            self.phase = "plan"  # on the line's end but beside the marker: push again from the new side
+        at_line_end = self.phase == "pushing" and float(to_goal @ u) < self.GOAL_TOLERANCE
+        if dist < self.GOAL_TOLERANCE or (at_line_end and dist < 2 * self.GOAL_TOLERANCE):
+            self.mover.go([(self.mover.pos + [0, 0, 0.08], True)])
+            self._switch(Skill.DONE)
+            return
+        if at_line_end:  # the end of the push line, but beside the marker: push again from the new side
+            self.phase = "plan"
             self.push_direction = u = to_goal / dist
         offset = _basket_support(st["basket_mat"], u) + _finger_support(u)
         contact = basket[:2] - u * offset  # where the fingers touch the basket's back
@@ -313,7 +313,7 @@ class ScriptedDemonstrator:
             # it back onto that line, never far ahead of the hand (bounded force), and slowing
             # down near the end so the basket does not slide past the marker.
             cmd = self.mover.pos[:2]
-            step = min(s.push_speed * DT, self.SLOWDOWN * remaining)
+            step = min(s.push_speed * DT, self.SLOWDOWN * float(to_goal @ u))  # what remains along the line
             new = cmd + u * step - normal * 0.3 * float((cmd - basket[:2]) @ normal)
             lead = float((new - pinch[:2]) @ u)
             if lead > 0.03:

@@ -110,7 +110,8 @@ def _ridge_solve(design: torch.Tensor, amplitude: torch.Tensor, target: torch.Te
     rhs = amplitude[:, None] * (design.transpose(-1, -2) @ target.T.unsqueeze(-1)).squeeze(-1)
     for group in tied_dims:
         # Summed normal equations: the dimensions of the group share one profile, weighted by
-        # their amplitudes, so the one that actually moves decides its shape.
+        # their amplitudes, so the one that actually moves decides its shape. The design is the
+        # same for every dimension, so are the ridges: the sum keeps one of them.
         index = list(group)
         lhs[index] = lhs[index].sum(0) - (len(index) - 1) * ridge[index].mean() * eye
         rhs[index] = rhs[index].sum(0)
@@ -130,7 +131,6 @@ def fit_dmp(demo, dt: float, config: DMPConfig = DMPConfig(), *, method: str = "
     when the new goal lies along y); untied, each axis keeps the demo's own timing and a path
     that was straight in the demo bends when the direction changes.
     """
-    tied_dims = _check_tied_dims(tied_dims, as_demo(demo).shape[1])
     if method not in FIT_METHODS:
         raise ValueError(f"method must be one of {FIT_METHODS}, got {method!r}")
     if not end_weight >= 0:
@@ -140,6 +140,7 @@ def fit_dmp(demo, dt: float, config: DMPConfig = DMPConfig(), *, method: str = "
     dt = check_dt(dt)
     demo = as_demo(demo)
     n, dim = demo.shape
+    tied_dims = _check_tied_dims(tied_dims, dim)
     if n < config.n_basis:
         raise ValueError(
             f"demo has {n} samples but the DMP has n_basis={config.n_basis} basis functions per "
