@@ -127,18 +127,19 @@ def _finger_support(direction_xy: np.ndarray) -> float:
 
 
 class Primitive(IntEnum):
-    """The motion primitives a demonstration can be cut into (recipes/oracle_plans.py; the skills
-    dataset still cuts by `Skill`). The push skill is two primitives: moving behind the basket (APPROACH) and pushing it (PUSH). A DMP
-    scales each axis of its demo by (g - xi0); one DMP from above the basket to the pushed end
-    would have to go back by a fixed clearance and then forward by a push distance that varies
-    from episode to episode, which no single scaling reproduces. Each half is a shape a DMP
-    generalises: up-over-down to a point behind the basket, then a straight push."""
+    """The motion primitives a demonstration is cut into: MiLa's skills (the skills dataset and
+    primitives.DEFAULT_SKILL_SPECS, in this order). The push skill is two primitives: moving
+    behind the basket (APPROACH) and pushing it (PUSH). A DMP scales each axis of its demo by
+    (g - xi0); one DMP from above the basket to the pushed end would have to go back by a fixed
+    clearance and then forward by a push distance that varies from episode to episode, which no
+    single scaling reproduces. Each half is a shape a DMP generalises: up-over-down to a point
+    behind the basket, then a straight push."""
 
     REACH = 0
     PLACE = 1
     APPROACH = 2
     PUSH = 3
-    RETRACT = 4  # lifting off the pushed basket at the end: no skill of its own, left out of skill demos
+    HOLD = 4  # the push is over: the hand stays while the basket comes to rest; no skill, left out of skill demos
 
 
 class ScriptedDemonstrator:
@@ -148,7 +149,7 @@ class ScriptedDemonstrator:
 
     GRASP_TIMEOUT = 15  # steps to wait for a grasp before opening and trying again
     GOAL_TOLERANCE = 0.008  # basket centre to marker centre at which the push stops
-    FREEZE_DISTANCE = 0.025  # basket centre to marker centre below which the push direction is kept
+    ACCEPT_DISTANCE = 0.02  # a push line that ends this close to the marker is done (the task allows 3 cm)
     SLOWDOWN = 0.3  # per step, the push advances at most this share of what remains (the basket slides on)
 
     def __init__(self, seed: int = 0):
@@ -172,7 +173,7 @@ class ScriptedDemonstrator:
     def primitive(self) -> Primitive:
         """Once the basket has been touched, a re-approach after it slid away belongs to the push."""
         if self.skill == Skill.DONE:
-            return Primitive.RETRACT
+            return Primitive.HOLD
         if self.skill == Skill.REACH:
             return Primitive.REACH
         if self.skill == Skill.PLACE:
@@ -213,6 +214,11 @@ class ScriptedDemonstrator:
         s, obj = self.style, st["object"]
         obj_pos = st["object_pos"]
         grasp = np.array([obj_pos[0], obj_pos[1], max(obj_pos[2], 0.014)])
+        if st["stage"] >= 2 and not st["grasped"]:
+            # It slipped out of the hand into the basket: there it is where it should be, and
+            # the fingers could not reach it between the walls anyway.
+            self._switch(Skill.PUSH)
+            return
         if self.phase == "plan":
             self.gripper = 0.0
             above = grasp + [0, 0, obj.half_height + s.approach_height]
@@ -274,14 +280,17 @@ class ScriptedDemonstrator:
             return
         to_goal = marker - basket[:2]
         dist = float(np.linalg.norm(to_goal))
-        if self.phase == "plan" or self.push_direction is None or dist > self.FREEZE_DISTANCE:
-            # Steer at the marker, but freeze the direction for the last few centimetres: there it
-            # would swing with every millimetre the basket drifts and the hand would lose it.
+        if self.phase == "plan" or self.push_direction is None:
+            # One straight line per push, fixed when it is planned: the fingers' wide face meets
+            # the basket's wall and slides it straight, so the push needs no steering, and a push
+            # the demonstrator does not steer is one a DMP can replay.
             self.push_direction = to_goal / max(dist, 1e-9)
         u = self.push_direction
         at_line_end = self.phase == "pushing" and float(to_goal @ u) < self.GOAL_TOLERANCE
-        if dist < self.GOAL_TOLERANCE or (at_line_end and dist < 2 * self.GOAL_TOLERANCE):
-            self.mover.go([(self.mover.pos + [0, 0, 0.08], True)])
+        if dist < self.GOAL_TOLERANCE or (at_line_end and dist < self.ACCEPT_DISTANCE):
+            # Stay where the push ended (no lift: the open fingers do not touch the object, and a
+            # demo that ends holding still is what MiLa's last skill does once it has arrived).
+            self.mover.go([(self.mover.pos.copy(), True)])
             self._switch(Skill.DONE)
             return
         if at_line_end:  # the end of the push line, but beside the marker: push again from the new side
@@ -309,12 +318,10 @@ class ScriptedDemonstrator:
             if not behind or abs(float(rel @ normal)) > 0.05 or pinch[2] > s.push_height + 0.03:
                 self.phase = "plan"  # lost the basket (the arm was pushed?): approach again from above
                 return
-            # Walk the commanded point along the push line through the basket's centre, pulling
-            # it back onto that line, never far ahead of the hand (bounded force), and slowing
-            # down near the end so the basket does not slide past the marker.
+            # Walk the commanded point along the push line, never far ahead of the hand (bounded
+            # force), slowing down near the end so the basket does not slide past the marker.
             cmd = self.mover.pos[:2]
-            step = min(s.push_speed * DT, self.SLOWDOWN * float(to_goal @ u))  # what remains along the line
-            new = cmd + u * step - normal * 0.3 * float((cmd - basket[:2]) @ normal)
+            new = cmd + u * min(s.push_speed * DT, self.SLOWDOWN * float(to_goal @ u))
             lead = float((new - pinch[:2]) @ u)
             if lead > 0.03:
                 new -= u * (lead - 0.03)

@@ -15,6 +15,12 @@ MARKER_REGION = np.array([[0.34, -0.27], [0.64, 0.27]])
 PUSH_DISTANCE = (0.11, 0.18)  # basket centre to marker centre
 PUSHER_REGION = np.array([[0.27, -0.33], [0.68, 0.33]])  # where the hand must stand to push
 PUSHER_CLEARANCE = 0.04  # from the basket wall to the pinch point at the start of a push
+# The basket is pushed along the world x axis, away from the robot or towards it, within this
+# many degrees. Why: the open fingers stand side by side along y, so a push along x meets the
+# basket's wall with a 10 cm wide face and the basket slides straight; along y a single 2 cm
+# finger meets it and the basket turns, which only a controller that watches the basket could
+# correct (the expert does; a DMP planned from one glance cannot).
+PUSH_CONE_DEG = 20.0
 MAX_TRIES = 10_000
 
 
@@ -38,7 +44,7 @@ def sample_layout(rng: np.random.Generator, obj: ObjectSpec) -> Layout:
     """Rejection sampling with the episode's generator: the same seed gives the same layout."""
     for _ in range(MAX_TRIES):
         basket = rng.uniform(BASKET_REGION[0], BASKET_REGION[1])
-        angle = rng.uniform(0, 2 * np.pi)
+        angle = (np.pi if rng.random() < 0.5 else 0.0) + np.deg2rad(rng.uniform(-PUSH_CONE_DEG, PUSH_CONE_DEG))
         direction = np.array([np.cos(angle), np.sin(angle)])
         marker = basket + rng.uniform(*PUSH_DISTANCE) * direction
         pusher = basket - direction * (BASKET_OUTER_HALF * np.sqrt(2) + PUSHER_CLEARANCE)

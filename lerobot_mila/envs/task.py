@@ -4,8 +4,10 @@ Definitions (also in the README):
 - grasped: the object touches a pad of each finger while the gripper command is closed (> 0.5).
 - in_basket: the object rests inside the basket: its centre within the inner walls (2 mm
   margin) and below the rim, not touching the table, not grasped, speed below 5 cm/s.
-- basket_on_marker: the basket's centre lies within MARKER_TOLERANCE (3 cm) of the marker's
-  centre in the table plane (the 12 cm marker is then under the basket's middle).
+- basket_on_marker: the basket rests (below 1 cm/s) with its centre within MARKER_TOLERANCE
+  (3 cm) of the marker's centre in the table plane (the 12 cm marker is then under the basket's
+  middle). At rest, because a basket still sliding past the marker is not on it, and because a
+  demonstration then ends where the push did, not the moment the basket crossed the 3 cm line.
 - success: in_basket, released (gripper command open, no pad contact) and basket_on_marker.
 - misplaced: once the object has been grasped and lifted (1 cm), and before it first lands on the basket's floor,
   it touched a basket wall or rim, or it touched the table (it landed outside).
@@ -24,6 +26,7 @@ from lerobot_mila.envs.scene import BASKET_FLOOR, BASKET_HEIGHT, BASKET_INNER_HA
 
 MARKER_TOLERANCE = 0.03
 REST_SPEED = 0.05
+BASKET_REST_SPEED = 0.01
 LIFTED = 0.01  # the object's centre this far above its resting height counts as lifted
 STAGES = ("reach", "place", "push", "done")
 
@@ -104,7 +107,9 @@ def update_task_state(
         state.rested_in_basket = True
 
     basket_xy = data.xpos[ids.basket_body][:2]
-    state.basket_on_marker = bool(np.linalg.norm(basket_xy - marker_xy) <= MARKER_TOLERANCE)
+    basket_speed = float(np.linalg.norm(data.qvel[ids.basket_qvel : ids.basket_qvel + 3]))
+    state.basket_on_marker = bool(np.linalg.norm(basket_xy - marker_xy) <= MARKER_TOLERANCE
+                                  and basket_speed < BASKET_REST_SPEED)
     state.success = state.in_basket and state.released and state.basket_on_marker
 
     if state.success:

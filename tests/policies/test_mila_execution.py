@@ -96,3 +96,32 @@ def test_rows_of_a_vector_env_keep_their_own_plans(training_policy, policy_datas
             batch["task"] = obs_a["task"] + obs_b["task"]
             together.append(policy.select_action(batch))
     torch.testing.assert_close(torch.stack(together), expected, rtol=0, atol=0)
+
+
+def test_the_commanded_point_leads_a_stalled_hand_and_follows_a_pulled_one(training_policy):
+    """The DMP integrates the commanded point: against the basket the hand lags behind, and the
+    command must keep going (that lead is the pushing force). Pulled off by more than resync_m,
+    the DMP goes on from where the hand is."""
+    repertoire = training_policy.repertoire
+    push = repertoire.skill_index("push")
+    executor = SubtaskExecutor(repertoire, dt=0.1, settle_s=0.5, resync_m=0.05)
+    executor.ensure_rows(1)
+    start = torch.tensor([0.35, 0.0, 0.02], dtype=torch.float64)
+    goal = torch.tensor([0.50, 0.0, 0.02], dtype=torch.float64)
+    executor.set_plan(0, push, start, goal, 3.0)
+    stalled = start + torch.tensor([0.01, 0.0, 0.0], dtype=torch.float64)  # the hand stops at the basket's wall
+    targets = [executor.act(0, start)] + [executor.act(0, stalled) for _ in range(9)]
+    lead = float(targets[-1][0] - stalled[0])
+    assert lead > 0.03, f"after 1 s against a wall the command is only {lead * 100:.1f} cm ahead of the hand"
+    # The planned path, not the hand, sets the command: a hand that follows it gets the same one.
+    free = SubtaskExecutor(repertoire, dt=0.1, settle_s=0.5)
+    free.ensure_rows(1)
+    free.set_plan(0, push, start, goal, 3.0)
+    followed = [free.act(0, start)]
+    for _ in range(9):
+        followed.append(free.act(0, followed[-1][:3]))
+    torch.testing.assert_close(torch.stack(targets), torch.stack(followed))
+    # Pulled 10 cm sideways (a push on the arm): the next command starts from the hand.
+    pulled = targets[-1][:3] + torch.tensor([0.0, 0.10, 0.0], dtype=torch.float64)
+    after = executor.act(0, pulled)
+    assert float(torch.linalg.norm(after[:3] - pulled)) < 0.02

@@ -2,8 +2,18 @@
 
 Per env row the executor keeps the active skill, the time since its glance and its task
 parameters (xi0, g, tau). Between glances no image is read, so an occluded camera mid-subtask
-changes nothing, and each step solves the DMP's transformation system from the measured
-end-effector position and velocity, so after a push on the arm it re-converges to the same g.
+changes nothing.
+
+The DMP integrates its own state, the commanded point, which starts at the measured
+end-effector position at the glance. Why not the measured state at every step: the demos are
+the demonstrator's commanded points, which lead the hand (by up to 3 cm while it pushes the
+basket, the lead is the force), and the env's controller follows a target with a lag. A DMP
+restarted from the measured position at every step commands a point one control step ahead of
+the hand: against the basket's resistance the hand stalls and the push never happens. The
+measured state takes over when the arm is pulled more than `resync_m` off the commanded point
+(a push on the arm): the DMP then restarts from the measured position, at rest, at the same
+phase, and re-converges to the same g, so the plan is unchanged.
+
 A skill runs for tau and then ends as soon as the arm is within `goal_tolerance_m` of g (or
 `max_overrun_s` after tau at the latest: the arm tracks the DMP with some lag, and closing the
 gripper a centimetre above the object misses it); it then holds its goal with the skill's
@@ -28,18 +38,20 @@ class RowState:
     start: torch.Tensor | None = None
     goal: torch.Tensor | None = None
     duration: float = 1.0
-    previous_position: torch.Tensor | None = None
+    command: torch.Tensor | None = None  # the DMP's own state: the commanded point and its velocity
+    command_velocity: torch.Tensor | None = None
     ended_at: float | None = None  # elapsed time when the skill ended (gripper switched)
 
 
 class SubtaskExecutor:
     def __init__(self, repertoire: SkillRepertoire, dt: float, settle_s: float, goal_tolerance_m: float = 0.01,
-                 max_overrun_s: float = 1.5):
+                 max_overrun_s: float = 1.5, resync_m: float = 0.05):
         self.repertoire = repertoire
         self.dt = float(dt)
         self.settle_s = float(settle_s)
         self.goal_tolerance_m = float(goal_tolerance_m)
         self.max_overrun_s = float(max_overrun_s)
+        self.resync_m = float(resync_m)
         self.rows: list[RowState] = []
 
     def reset(self) -> None:
@@ -63,18 +75,21 @@ class SubtaskExecutor:
         state = self.rows[row]
         state.skill, state.elapsed, state.z, state.ended_at = int(skill), 0.0, 0.0, None
         state.start, state.goal, state.duration = start.detach().double(), goal.detach().double(), float(duration)
+        state.command, state.command_velocity = None, None
 
     def act(self, row: int, position: torch.Tensor) -> torch.Tensor:
-        """Action (4,) = DMP target xyz from the measured position, gripper of the skill."""
+        """Action (4,) = the DMP's next commanded xyz, gripper of the skill; `position` is the
+        measured end-effector xyz."""
         state = self.rows[row]
         position = position.detach().double()
-        velocity = (torch.zeros_like(position) if state.previous_position is None
-                    else (position - state.previous_position) / self.dt)
-        state.previous_position = position
-        target, _, z = self.repertoire.step(
-            position, velocity, torch.tensor(state.z, dtype=torch.float64), state.start, state.goal,
-            torch.tensor(state.duration, dtype=torch.float64), self.dt, skill=state.skill,
+        if state.command is None or float(torch.linalg.norm(position - state.command)) > self.resync_m:
+            # A new plan, or the arm was pulled away: the DMP goes on from where the arm is.
+            state.command, state.command_velocity = position, torch.zeros_like(position)
+        target, velocity, z = self.repertoire.step(
+            state.command, state.command_velocity, torch.tensor(state.z, dtype=torch.float64), state.start,
+            state.goal, torch.tensor(state.duration, dtype=torch.float64), self.dt, skill=state.skill,
         )
+        state.command, state.command_velocity = target, velocity
         if state.ended_at is None and state.elapsed >= state.duration - 1e-9:
             arrived = float(torch.linalg.norm(position - state.goal)) <= self.goal_tolerance_m
             if arrived or state.elapsed >= state.duration + self.max_overrun_s - 1e-9:
