@@ -1,7 +1,7 @@
 """The ceiling of MiLa's low level: the skill repertoire and the executor driven by perfect plans.
 
-    python -m recipes.oracle_plans --episodes 20 --variants clean
-    python -m recipes.oracle_plans --segmentation primitives --tied-xy
+    python -m recipes.oracle_plans --episodes 20 --variants clean perturbation
+    python -m recipes.oracle_plans --untied
 
 MiLa's high-level policy only chooses each subtask's goal and duration; the DMPs and the
 closed-loop executor (`policies/mila/planner.py`) do the rest. This recipe asks whether that
@@ -11,10 +11,9 @@ the segment's end and its duration the segment's length, and the env is then res
 seed and run by the executor with those plans (one glance per segment, closed-loop DMPs from the
 measured state, exactly as `select_action` does). A failure here cannot be fixed by training.
 
-Segmentations: `skills` is the dataset's reach / place / push (one DMP from above the basket to
-the pushed end); `primitives` splits the push into approach (behind the basket) and push
-(demonstrator.Primitive). The repertoire is fitted the way the skills dataset is: from expert
-episodes on the training objects whose segments ran once each, in order.
+The repertoire is MiLa's default (MilaConfig: reach, place, approach, push, x/y tied), fitted
+the way the skills dataset is: from expert episodes on the training objects whose primitives
+ran once each, in order. `--untied` fits every axis on its own.
 """
 
 from __future__ import annotations
@@ -34,29 +33,21 @@ from lerobot_mila.envs import MilaPandaEnv
 from lerobot_mila.envs.task import MARKER_TOLERANCE
 from lerobot_mila.policies.mila.configuration_mila import MilaConfig
 from lerobot_mila.policies.mila.planner import SubtaskExecutor
-from lerobot_mila.primitives import DEFAULT_SKILL_SPECS, SkillRepertoire, SkillSpec
+from lerobot_mila.primitives import SkillRepertoire
 from lerobot_mila.primitives.dmp import DMPConfig
 
-SEGMENTATIONS = {
-    "skills": DEFAULT_SKILL_SPECS,  # reach, place, push: MiLa's default repertoire
-    "primitives": (*DEFAULT_SKILL_SPECS[:2], SkillSpec("approach", 0.0, 0.0), DEFAULT_SKILL_SPECS[2]),
-}
 TEST_SEED = 1000  # the held-out seeds of the MiLa recipes
 
 
-def labels(record, segmentation: str) -> np.ndarray:
-    return np.asarray(record.skills if segmentation == "skills" else record.primitives)
-
-
-def fit_from_expert(segmentation: str, demos_per_skill: int, tied: tuple, config: MilaConfig) -> SkillRepertoire:
-    specs = SEGMENTATIONS[segmentation]
+def fit_from_expert(demos_per_skill: int, config: MilaConfig) -> SkillRepertoire:
+    specs = config.skill_specs
     env = MilaPandaEnv(task="clean", object_set="train", image_height=32, image_width=32)
     demos: dict[str, list[np.ndarray]] = {spec.name: [] for spec in specs}
     seed = 0
     while min(len(d) for d in demos.values()) < demos_per_skill:
         record = run_expert_episode(env, seed)
         seed += 1
-        runs = [run for run in skill_runs(labels(record, segmentation)) if run[0] < len(specs)]
+        runs = [run for run in skill_runs(np.asarray(record.primitives)) if run[0] < len(specs)]
         if not record.success or [skill for skill, _, _ in runs] != list(range(len(specs))):
             continue
         actions = np.asarray(record.actions)[:, :3].astype(np.float64)
@@ -64,13 +55,14 @@ def fit_from_expert(segmentation: str, demos_per_skill: int, tied: tuple, config
             demos[specs[skill].name].append(actions[start:end])
     env.close()
     return SkillRepertoire.from_demos(specs, demos, dt=config.dt, dmp_config=DMPConfig(n_basis=config.dmp_n_basis),
-                                      n_components=config.covariance_components, tied_dims=tied)
+                                      n_components=config.covariance_components,
+                                      tied_dims=tuple(tuple(group) for group in config.tied_dims))
 
 
-def oracle_plan(record, segmentation: str, n_skills: int, dt: float) -> list[tuple[np.ndarray, float]] | None:
+def oracle_plan(record, n_skills: int, dt: float) -> list[tuple[np.ndarray, float]] | None:
     """(goal, duration) of every segment's first run, or None when a segment never ran."""
     actions = np.asarray(record.actions)[:, :3]
-    runs = skill_runs(labels(record, segmentation))
+    runs = skill_runs(np.asarray(record.primitives))
     plan = []
     for skill in range(n_skills):
         run = next((r for r in runs if r[0] == skill), None)
@@ -82,7 +74,8 @@ def oracle_plan(record, segmentation: str, n_skills: int, dt: float) -> list[tup
 
 
 def run_plan(env, seed: int, plan, repertoire: SkillRepertoire, config: MilaConfig) -> dict:
-    executor = SubtaskExecutor(repertoire, config.dt, config.settle_s, config.goal_tolerance_m, config.max_overrun_s)
+    executor = SubtaskExecutor(repertoire, config.dt, config.settle_s, config.goal_tolerance_m, config.max_overrun_s,
+                               config.resync_m)
     executor.ensure_rows(1)
     observation, info = env.reset(seed=seed)
     for _ in range(env.episode_length):
@@ -103,24 +96,22 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--episodes", type=int, default=20, help="held-out seeds per variant")
     parser.add_argument("--variants", nargs="+", default=["clean"])
-    parser.add_argument("--segmentation", choices=sorted(SEGMENTATIONS), default="skills")
-    parser.add_argument("--tied-xy", action="store_true", help="one shared x/y profile per DMP (fit_dmp's tied_dims)")
+    parser.add_argument("--untied", action="store_true", help="fit every axis on its own (MiLa ties x and y)")
     parser.add_argument("--demos-per-skill", type=int, default=6,
                         help="1 fits the DMP, the rest its covariance (8 components need about 6)")
     parser.add_argument("--output", type=Path, default=Path("outputs/oracle_plans"))
     args = parser.parse_args(argv)
     torch.set_num_threads(1)
-    config = MilaConfig()
-    tied = ((0, 1),) if args.tied_xy else ()
+    config = MilaConfig(tied_dims=[] if args.untied else MilaConfig().tied_dims)
     started = time.time()
-    repertoire = fit_from_expert(args.segmentation, args.demos_per_skill, tied, config)
+    repertoire = fit_from_expert(args.demos_per_skill, config)
     results = {}
     for variant in args.variants:
         env = MilaPandaEnv(task=variant, object_set="test", image_height=32, image_width=32)
         rows = []
         for seed in tqdm(range(TEST_SEED, TEST_SEED + args.episodes), desc=f"oracle plans, {variant}"):
             record = run_expert_episode(env, seed)
-            plan = oracle_plan(record, args.segmentation, repertoire.n_skills, config.dt)
+            plan = oracle_plan(record, repertoire.n_skills, config.dt)
             row = {"seed": seed, "expert_success": record.success}
             row.update(run_plan(env, seed, plan, repertoire, config) if plan else {"success": False, "stage": -1})
             rows.append(row)
@@ -129,10 +120,10 @@ def main(argv: list[str] | None = None) -> int:
     summary = {v: {"episodes": len(r), "expert_success": sum(x["expert_success"] for x in r),
                    "oracle_success": sum(x["success"] for x in r),
                    "reached_push_stage": sum(x["stage"] >= 2 for x in r)} for v, r in results.items()}
-    name = f"{args.segmentation}{'_tied_xy' if args.tied_xy else ''}"
+    name = "untied" if args.untied else "tied_xy"
     args.output.mkdir(parents=True, exist_ok=True)
     out = args.output / f"{name}.json"
-    out.write_text(json.dumps({"segmentation": args.segmentation, "tied_xy": args.tied_xy,
+    out.write_text(json.dumps({"skills": config.skill_names, "tied_dims": config.tied_dims,
                                "marker_tolerance_m": MARKER_TOLERANCE, "summary": summary, "episodes": results,
                                "wall_s": time.time() - started}, indent=1))
     for variant, s in summary.items():

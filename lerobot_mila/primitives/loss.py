@@ -23,15 +23,26 @@ g), and demo samples past sum(tau) are compared with it. Without that, Eq. 6 rea
 would let a network shrink every tau to leave demo samples out of the sum.
 
 Sigma_c(t)^-1 is evaluated at the normalised time z = u_jc / tau_c clamped to [0, 1], by linear
-interpolation of a table of the exact GMR precision on `precision_grid` points (default 101):
+interpolation of a table of the exact GMR precision on `precision_grid` points (default 201):
 one eigendecomposition per grid point per call instead of one per sample, a weight that is
 SPD everywhere (convex combinations of SPD matrices) and differentiable in z, so the loss's
 gradient w.r.t. tau is its true gradient, weighting included. The interpolation differs from
 the exact precision by less than 1% at the default grid (tests/primitives).
 `identity_covariance=True` replaces Sigma by the identity (the MiLa-NoWeight ablation).
+
+Log-determinant (`log_det=True`). Where the durations are learned, Eq. 6 alone rewards moving
+demo samples into the stretches where Sigma is wide: the push runs at a height every demo
+agrees on (Sigma_z of a few mm), the carry of the place at heights that vary by centimetres, so
+stretching reach and place over the whole demo and pushing the tight skills past its end lowers
+Eq. 6 without fitting anything (lerobot-train drove every tau to its bound on the test data).
+The Gaussian negative log-likelihood adds log det Sigma_c(z) per sample, the price of a wide
+window; it is offset by D log(eig_floor), the smallest value it can take, so the loss stays >= 0
+and is 0 for a perfect fit where Sigma is at its floor.
 """
 
 from __future__ import annotations
+
+import math
 
 import torch
 
@@ -54,7 +65,7 @@ def skill_windows(local_time: torch.Tensor, tau: torch.Tensor, temperature: floa
 def covariance_weighted_loss(repertoire: SkillRepertoire, xi0: torch.Tensor, g: torch.Tensor, tau: torch.Tensor,
                              demo: torch.Tensor, mask: torch.Tensor | None = None, *, dt: float | None = None,
                              temperature: float | None = None, identity_covariance: bool = False,
-                             hold_last: bool = True, precision_grid: int = 101,
+                             hold_last: bool = True, precision_grid: int = 201, log_det: bool = False,
                              reduction: str = "mean") -> torch.Tensor:
     """Eq. 6 for a batch.
 
@@ -102,6 +113,10 @@ def covariance_weighted_loss(repertoire: SkillRepertoire, xi0: torch.Tensor, g: 
         table = repertoire.covariance.precision_table(precision_grid, dtype=residual.dtype)
         precision = repertoire.covariance.interpolate_table(table, local / tau.unsqueeze(-1))
         weighted = (residual.unsqueeze(-2) @ precision @ residual.unsqueeze(-1)).squeeze(-1).squeeze(-1)
+        if log_det:
+            # log det Sigma - D log(floor) = -(log det Sigma^-1 + D log(floor)) >= 0.
+            floor = float(repertoire.covariance.eig_floor)
+            weighted = weighted - torch.logdet(precision) - dim * math.log(floor)
     window = skill_windows(local, tau, temperature, hold_last)
     gamma = repertoire.loss_weight.to(residual.dtype)[:, None]
     per_sample = (gamma * window * weighted).sum(dim=1)  # (B, T)

@@ -74,14 +74,29 @@ class SkillSpec:
         return asdict(self)
 
 
-# Reach and grasp: open while reaching, close at the end. Place: carry closed, release at the
-# end. Push: open fingers throughout: in the Panda scene the two open fingers touch the basket
-# wall at two points, which pushes straighter, and success requires a released gripper.
+# The Panda task's motion primitives (the demonstrator's `Primitive`). Reach and grasp: open
+# while reaching, close at the end. Place: carry closed, release at the end. Approach: from
+# above the basket to behind it at push height, open. Push: the straight push, open fingers: in
+# the Panda scene the two open fingers touch the basket wall side by side, which pushes
+# straight, and success requires a released gripper. The push subtask is two DMPs because one
+# DMP scales each axis of its demo by (g - xi0): from above the basket to the pushed end it would
+# have to go back by a fixed clearance and then forward by a push distance that varies from
+# episode to episode, which no single scaling reproduces.
 DEFAULT_SKILL_SPECS: tuple[SkillSpec, ...] = (
     SkillSpec("reach", gripper_during=0.0, gripper_at_end=1.0),
     SkillSpec("place", gripper_during=1.0, gripper_at_end=0.0),
+    SkillSpec("approach", gripper_during=0.0, gripper_at_end=0.0),
     SkillSpec("push", gripper_during=0.0, gripper_at_end=0.0),
 )
+
+
+def _dmp_residual(dmp, demo: np.ndarray, dt: float) -> np.ndarray:
+    """demo (T, D) minus the DMP rolled out from its first to its last point over its duration."""
+    start, goal = torch.from_numpy(demo[0]), torch.from_numpy(demo[-1])
+    t = torch.arange(len(demo), dtype=torch.float64) * dt
+    with torch.no_grad():
+        rollout = dmp.rollout(start, goal, torch.tensor((len(demo) - 1) * dt, dtype=torch.float64), t)
+    return demo - rollout.numpy()
 
 
 def parse_skill_specs(specs) -> tuple[SkillSpec, ...]:
@@ -149,14 +164,26 @@ class SkillRepertoire(nn.Module):
     def from_demos(cls, skill_specs, demos_per_skill: Mapping[str, Sequence[np.ndarray]], dt: float = 0.1,
                    dmp_config: DMPConfig = DMPConfig(), n_components: int = 8, eig_floor: float = 1e-6,
                    fit_method: str = "position", amplitude_eps: float = 3e-3, gating: str = "time",
-                   random_state: int = 0, tied_dims=()) -> "SkillRepertoire":
+                   random_state: int = 0, tied_dims=(), covariance_of: str = "residual") -> "SkillRepertoire":
         """Fit every skill from its demos (each (T_k, D), sampled every dt seconds).
 
         demos_per_skill[name][0] fits the skill's DMP; demos_per_skill[name][1:] (at least 2,
         5-6 recommended) fit its covariance function. All demos count for the duration
         statistics (duration_mean, duration_std), a prior for the policy's tau. `tied_dims`
         (see `fit_dmp`) is applied to every skill.
+
+        covariance_of="residual" (default) fits Sigma_c(z) to what the DMP does not explain:
+        each covariance demo minus the skill's DMP rolled out with that demo's own start, goal
+        and duration. "position" fits it to the demos' positions themselves. Why residual: the
+        positions vary across demos mostly because the goals do (the object and the basket lie
+        elsewhere every episode), so Sigma of the positions is widest at the goals, and Eq. 6
+        weighted by it hardly cares where a predicted goal lies: with it, training on the test
+        data lowered Eq. 6 fifty-fold while the goals stayed 30 cm off. The residuals vary
+        where the demos' shapes do (a via-point, a pause), and every demo ends at its own goal,
+        so Sigma is tight there and a goal error is expensive.
         """
+        if covariance_of not in ("residual", "position"):
+            raise ValueError(f"covariance_of must be 'residual' or 'position', got {covariance_of!r}")
         specs = parse_skill_specs(skill_specs)
         dt = check_dt(dt)
         names = [s.name for s in specs]
@@ -180,7 +207,8 @@ class SkillRepertoire(nn.Module):
             dim = checked[0].shape[1]
             dmp, report = fit_dmp(checked[0], dt, dmp_config, method=fit_method, amplitude_eps=amplitude_eps,
                                   tied_dims=tied_dims)
-            covariance = SkillCovariance.from_demos(checked[1:], n_components=n_components, eig_floor=eig_floor,
+            spread = checked[1:] if covariance_of == "position" else [_dmp_residual(dmp, d, dt) for d in checked[1:]]
+            covariance = SkillCovariance.from_demos(spread, n_components=n_components, eig_floor=eig_floor,
                                                     gating=gating, random_state=random_state)
             durations = np.array([(d.shape[0] - 1) * dt for d in checked])
             dmps.append(dmp.weights)

@@ -42,6 +42,6 @@ def synthetic_episode(task: AttemptTask) -> AttemptResult:
         states=rng.standard_normal((length, 11)).astype(np.float32),
         actions=rng.uniform(-1, 1, (length, 4)).astype(np.float32),
         stages=stages,
-        skills=stages.copy(),
+        primitives=stages.copy(),
         timings={"episode": 0.0},
     )

@@ -17,6 +17,7 @@ from lerobot_mila.data.collect import (
     main,
     read_sidecar,
 )
+from lerobot_mila.data.demonstrator import Primitive
 from lerobot_mila.data.rollout import run_expert_episode
 from lerobot_mila.envs import AGENT_POS_NAMES, MilaPandaEnv
 from lerobot_mila.envs.objects import load_object_set
@@ -91,28 +92,30 @@ def test_skills_set_from_the_command_line_has_one_skill_per_episode(two_objects,
     )
     out = capsys.readouterr().out
     assert code == 0, out
-    assert "3/3 episodes" in out and "episodes/min" in out and "picture" in out
-    assert episode_tasks(root) == list(SKILL_TASKS) == ["skill: reach", "skill: place", "skill: push"]
+    assert "4/4 episodes" in out and "episodes/min" in out and "picture" in out
+    assert episode_tasks(root) == list(SKILL_TASKS) == ["skill: reach", "skill: place", "skill: approach", "skill: push"]
     sidecar = read_sidecar(root)
-    assert [e["seed"] for e in sidecar["episodes"]] == [0, 0, 0]
+    assert [e["seed"] for e in sidecar["episodes"]] == [0, 0, 0, 0]
 
     # Attempt 0 is seed 0 on the first object, clean, 32 px: the same expert episode as the meta
-    # set's episode 0. The three skills cut it into consecutive pieces that cover it all...
+    # set's episode 0. The four skills cut it into consecutive pieces that cover all of it but
+    # the hand's final rest...
     cols, base = columns(root), columns(base_meta.root)
     base_actions = base["action"][base["episode_index"] == 0]
-    np.testing.assert_array_equal(cols["action"], base_actions)
-    # ...and each piece is exactly the run of one skill of the demonstrator.
+    pushed = sidecar["episodes"][-1]["source_frames"][1]
+    np.testing.assert_array_equal(cols["action"], base_actions[:pushed])
+    # ...and each piece is exactly the run of one motion primitive of the demonstrator.
     env = MilaPandaEnv(task="clean", object_set=str(two_objects), image_height=32, image_width=32)
     record = run_expert_episode(env, seed=0, options={"object": TWO_OBJECTS[0]})
     env.close()
-    skills = np.asarray(record.skills)
+    primitives = np.asarray(record.primitives)
     np.testing.assert_array_equal(np.stack(record.actions), base_actions)
     for k, entry in enumerate(sidecar["episodes"]):
         start, end = entry["source_frames"]
-        assert np.all(skills[start:end] == k), f"episode {k} ({entry['task']}) mixes skills"
+        assert np.all(primitives[start:end] == k), f"episode {k} ({entry['task']}) mixes primitives"
         np.testing.assert_array_equal(cols["action"][cols["episode_index"] == k], base_actions[start:end])
     assert sidecar["episodes"][0]["source_frames"][0] == 0
-    assert sidecar["episodes"][-1]["source_frames"][1] == len(base_actions)
+    assert np.all(primitives[pushed:] == Primitive.HOLD)
 
 
 def test_picture_of_a_collected_episode(base_meta, tmp_path, capsys):

@@ -42,7 +42,7 @@ def test_defaults_of_the_three_kinds():
     meta, one_shot, skills = make_spec("meta"), make_spec("one-shot"), make_spec("skills")
     assert (meta.object_set, meta.episodes, len(meta.objects), meta.target_episodes) == ("train", 10, 18, 180)
     assert (one_shot.object_set, one_shot.episodes, one_shot.target_episodes) == ("test", 1, 6)
-    assert (skills.object_set, skills.episodes, skills.target_episodes) == ("train", 6, 18)
+    assert (skills.object_set, skills.episodes, skills.target_episodes) == ("train", 6, 24)
     assert (meta.image_height, meta.image_width, meta.variant) == (128, 128, "clean")
     wide = make_spec("meta", image_size="96x64")
     assert (wide.image_height, wide.image_width) == (96, 64)

@@ -3,9 +3,10 @@ MiLa policy tests (stand-in for lerobot_mila/data/collect.py until it exists).
 
 Three datasets, as the policy expects them:
 - meta-training: one task per object, a few whole unsegmented episodes per task;
-- skills: tasks "skill: reach", "skill: place", "skill: push", one skill alone per episode
-  (cut from expert episodes by the demonstrator's own skill labels, which is how a skills
-  dataset is recorded; the first of each skill fits the DMP, the others the covariance);
+- skills: tasks "skill: reach", "skill: place", "skill: approach", "skill: push", one skill
+  alone per episode (cut from expert episodes by the demonstrator's own motion primitives, which
+  is how a skills dataset is recorded; the first of each skill fits the DMP, the others the
+  covariance);
 - one-shot: one episode of a held-out object.
 `subtask_index` is written like the real collector does; MiLa must never read it.
 """
@@ -18,13 +19,15 @@ from pathlib import Path
 import numpy as np
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
+from lerobot_mila.data.collection.segments import skill_runs
 from lerobot_mila.data.rollout import EpisodeRecord, run_expert_episode
 from lerobot_mila.envs import MilaPandaEnv
 from lerobot_mila.envs.objects import load_object_set
+from lerobot_mila.primitives import DEFAULT_SKILL_SPECS
 
 FPS = 10
 IMAGE_SIZE = 32
-SKILLS = ("reach", "place", "push")
+SKILLS = tuple(spec.name for spec in DEFAULT_SKILL_SPECS)  # the demonstrator's Primitive 0..3
 
 
 def features(image_size: int = IMAGE_SIZE) -> dict:
@@ -43,8 +46,11 @@ def record_episodes(object_set: str, objects_and_seeds: list[tuple[str, int]], i
         records = []
         for name, seed in objects_and_seeds:
             record = run_expert_episode(env, seed=seed, options={"object": name})
-            if not record.success:
-                raise RuntimeError(f"expert episode seed={seed} object={name!r} failed: {record.failure_reason}")
+            order = [p for p, _, _ in skill_runs(np.asarray(record.primitives))]
+            if not record.success or order[:len(SKILLS)] != list(range(len(SKILLS))):
+                # The skills set is cut from these episodes: each primitive must run once, in order.
+                raise RuntimeError(f"expert episode seed={seed} object={name!r} is not a clean demo: success "
+                                   f"{record.success} ({record.failure_reason}), primitives {order}")
             records.append(record)
         return records
     finally:
@@ -84,10 +90,10 @@ def write_dataset(root: Path, repo_id: str, segments: list[Segment], image_size:
 
 
 def skill_segments(record: EpisodeRecord) -> list[Segment]:
-    skills = np.asarray(record.skills)
+    primitives = np.asarray(record.primitives)
     segments = []
     for k, name in enumerate(SKILLS):
-        where = np.flatnonzero(skills == k)
+        where = np.flatnonzero(primitives == k)
         segments.append(Segment(record, f"skill: {name}", int(where[0]), int(where[-1]) + 1))
     return segments
 
@@ -117,8 +123,9 @@ TRAIN_REPO, SKILLS_REPO, ONESHOT_REPO = "local/mila_meta_train", "local/mila_ski
 
 def build_policy_datasets(root: Path) -> PolicyDatasets:
     """2 train objects x 2 demos, a skills set of 6 demos per skill, 1 one-shot demo (~40 s)."""
-    train = record_episodes("train", [("pink cylinder", 0), ("pink cylinder", 10), ("orange sphere", 2), ("orange sphere", 12)])
-    extra = record_episodes("train", [("pink cylinder", 20), ("orange sphere", 22)])
+    # Seeds whose expert episodes are clean (a pink cylinder slips out of the hand on seeds 0 and 10).
+    train = record_episodes("train", [("pink cylinder", 20), ("pink cylinder", 30), ("orange sphere", 2), ("orange sphere", 12)])
+    extra = record_episodes("train", [("orange sphere", 22), ("orange sphere", 32)])
     oneshot = record_episodes("test", [(load_object_set("test")[0].name, 3)])
     data = PolicyDatasets(root=root, train_records=train, oneshot_records=oneshot, extra_records=extra)
     write_dataset(data.train_root, TRAIN_REPO, [Segment(r, r.task) for r in train])

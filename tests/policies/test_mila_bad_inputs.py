@@ -70,7 +70,7 @@ def test_episode_too_short_for_the_subtasks(policy_datasets, frame_cache_dir, tm
     with pytest.raises(MilaDataError) as err:
         make_training_policy(policy_datasets, frame_cache_dir, train_root=root)
     message = str(err.value)
-    for word in ["episode 1", TRAIN_REPO, "5 frames", "3 subtasks", "--policy.exclude_episodes=[1]"]:
+    for word in ["episode 1", TRAIN_REPO, "5 frames", "4 subtasks", "--policy.exclude_episodes=[1]"]:
         assert word in message, message
 
 

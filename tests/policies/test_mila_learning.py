@@ -8,7 +8,14 @@ import pytest
 import torch
 from policy_datasets import make_training_policy
 
-from lerobot_mila.policies.mila.meta_learning import adapt, demo_loss, duration_loss, plan_demo, plan_loss
+from lerobot_mila.policies.mila.meta_learning import (
+    adapt,
+    demo_loss,
+    duration_loss,
+    duration_prior_loss,
+    plan_demo,
+    plan_loss,
+)
 from lerobot_mila.primitives import covariance_weighted_loss
 
 
@@ -17,21 +24,25 @@ def frame_batch(policy, episodes):
     return {"episode_index": torch.tensor(episodes)}
 
 
-def test_meta_loss_falls_within_a_few_dozen_steps(training_policy):
-    policy = training_policy
-    optimizer = torch.optim.Adam(policy.get_optim_params(), lr=3e-3)
+def test_meta_loss_falls_within_a_few_dozen_steps(policy_datasets, frame_cache_dir):
+    # A fresh policy: the shared one's pairing generator depends on which tests ran before.
+    policy = make_training_policy(policy_datasets, frame_cache_dir)
+    optimizer = torch.optim.Adam(policy.get_optim_params(), lr=1e-2)
     episodes = policy.episodes.episodes
     rng = np.random.default_rng(0)
     losses = []
-    for _ in range(40):
+    for _ in range(60):
         batch = frame_batch(policy, rng.choice(episodes, size=2).tolist())
         loss, metrics = policy.forward(batch)
         optimizer.zero_grad()
         loss.backward()
         optimizer.step()
         losses.append(float(loss.detach()))
+        if len(losses) == 1:
+            first_goal_error = metrics["goal_error_m"]
     first, last = np.mean(losses[:5]), np.mean(losses[-5:])
     assert last < 0.6 * first, f"meta-loss went {first:.4f} -> {last:.4f}"
+    assert metrics["goal_error_m"] < 0.8 * first_goal_error, (first_goal_error, metrics["goal_error_m"])
     for key in ("outer_loss", "inner_loss", "goal_error_m", "duration_pred_s", "demo_length_s", "tau_reach_s"):
         assert np.isfinite(metrics[key])
 
@@ -97,10 +108,13 @@ def test_noweight_is_the_identity_covariance_loss(policy_datasets, frame_cache_d
     with_sigma = plan_loss(weighted.repertoire, plan, demo, identity_covariance=weighted.config.identity_covariance,
                            scale=weighted.config.effective_loss_scale)
     assert not torch.allclose(got, with_sigma)
-    # demo_loss is that plus the same duration term for both (see MilaConfig.duration_loss_weight).
+    # demo_loss is that plus the same duration terms for both (MilaConfig.duration_loss_weight and
+    # duration_prior_weight).
     total, _ = demo_loss(noweight.net, dict(noweight.net.named_parameters()), noweight.repertoire, demo,
                          noweight.config, use_goal_image=True)
-    torch.testing.assert_close(total, got + noweight.config.duration_loss_weight * duration_loss(plan, demo, 0.1))
+    durations = (noweight.config.duration_loss_weight * duration_loss(plan, demo, 0.1)
+                 + noweight.config.duration_prior_weight * duration_prior_loss(plan, noweight.repertoire))
+    torch.testing.assert_close(total, got + durations)
     # And through forward: the same pairs give the identity loss for NoWeight.
     for policy in (noweight, weighted):
         policy._pairing_rng = np.random.default_rng(0)

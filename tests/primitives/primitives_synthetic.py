@@ -27,7 +27,8 @@ def skill_demo_set(rng: np.random.Generator, n_demos: int = 7) -> dict[str, list
     base = {
         "reach": (np.array([0.30, 0.00, 0.40]), np.array([0.55, 0.10, 0.05]), 25, 0.08),
         "place": (np.array([0.55, 0.10, 0.05]), np.array([0.60, -0.20, 0.15]), 22, 0.10),
-        "push": (np.array([0.60, -0.20, 0.10]), np.array([0.75, -0.20, 0.10]), 20, 0.0),
+        "approach": (np.array([0.60, -0.20, 0.15]), np.array([0.50, -0.20, 0.02]), 14, 0.03),
+        "push": (np.array([0.50, -0.20, 0.02]), np.array([0.65, -0.20, 0.02]), 20, 0.0),
     }
     demos = {}
     for name, (start, goal, n, lift) in base.items():

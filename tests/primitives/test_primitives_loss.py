@@ -14,11 +14,12 @@ F64 = torch.float64
 
 def chained_parameters(repertoire: SkillRepertoire, batch: int, seed: int):
     gen = torch.Generator().manual_seed(seed)
-    goal = repertoire.demo_goal.double() + 0.03 * torch.randn(batch, 3, 3, generator=gen, dtype=F64)
+    n_skills = repertoire.n_skills  # reach, place, approach, push
+    goal = repertoire.demo_goal.double() + 0.03 * torch.randn(batch, n_skills, 3, generator=gen, dtype=F64)
     start = torch.cat([repertoire.demo_start.double()[:1].expand(batch, 1, 3), goal[:, :-1]], dim=1)
     # Durations off the 10 Hz grid, so no demo sample falls exactly on a skill boundary.
-    jitter = 0.1 * torch.rand(batch, 3, generator=gen, dtype=F64)
-    tau = torch.tensor([[2.43, 2.17, 1.88]], dtype=F64).expand(batch, 3) + jitter
+    jitter = 0.1 * torch.rand(batch, n_skills, generator=gen, dtype=F64)
+    tau = torch.tensor([[2.43, 2.17, 1.31, 1.88]], dtype=F64).expand(batch, n_skills) + jitter
     return start, goal, tau
 
 
@@ -37,12 +38,13 @@ def eq6_by_hand(repertoire, start, goal, tau, demo):
         total = 0.0
         for j in range(demo.shape[1]):
             t = j * DT
-            for c in range(3):
+            for c in range(repertoire.n_skills):
                 u = t - float(starts[c])
                 if 0 <= u <= float(tau[b, c]):
-                    k_c = repertoire.rollout(start[b], goal[b], tau[b], torch.full((3, 1), u, dtype=F64))[c, 0]
+                    at_u = torch.full((repertoire.n_skills, 1), u, dtype=F64)
+                    k_c = repertoire.rollout(start[b], goal[b], tau[b], at_u)[c, 0]
                     r = demo[b, j] - k_c
-                    prec = repertoire.precision(torch.full((3, 1), u / float(tau[b, c]), dtype=F64))[c, 0]
+                    prec = repertoire.precision(at_u / float(tau[b, c]))[c, 0]
                     total += float(repertoire.loss_weight[c]) * float(r @ prec.double() @ r)
         losses.append(total / demo.shape[1])
     return torch.tensor(losses, dtype=F64)
@@ -59,9 +61,9 @@ def test_loss_is_eq6_with_hard_windows(repertoire):
 
 
 def test_interpolated_precision_is_within_one_percent_of_the_exact_gmr_precision(repertoire):
-    z = torch.rand(3, 200, dtype=F64)
+    z = torch.rand(repertoire.n_skills, 200, dtype=F64)
     exact = repertoire.precision(z).double()
-    table = repertoire.covariance.precision_table(101)
+    table = repertoire.covariance.precision_table(201)
     interpolated = repertoire.covariance.interpolate_table(table, z)
     rel = torch.linalg.matrix_norm(interpolated - exact) / torch.linalg.matrix_norm(exact)
     assert float(rel.max()) < 0.01
@@ -97,7 +99,7 @@ def test_gradcheck_of_the_loss_float64(repertoire):
 def test_durations_are_recovered_by_gradient_descent_without_segmentation(repertoire):
     start, goal, tau_true = chained_parameters(repertoire, 2, 3)
     demo = unsegmented_demo(repertoire, start, goal, tau_true).float()
-    off_by = torch.tensor([[1.25, 0.8, 1.2], [0.8, 1.2, 0.85]], dtype=F64)  # +-20-25% wrong
+    off_by = torch.tensor([[1.25, 0.8, 0.85, 1.2], [0.8, 1.2, 1.15, 0.85]], dtype=F64)  # +-15-25% wrong
     log_tau = torch.log(tau_true * off_by).float().requires_grad_()
     optimiser = torch.optim.Adam([log_tau], lr=0.03)
     for _ in range(150):
@@ -126,7 +128,7 @@ def test_collapsed_durations_cannot_hide_demo_samples(repertoire):
     demo = unsegmented_demo(repertoire, start, goal, tau)
     demo = demo + 0.005 * torch.randn(demo.shape, generator=torch.Generator().manual_seed(3), dtype=F64)
     # The degenerate prediction: every skill stays at the demo's first point for 50 ms.
-    still = demo[:, :1].expand(1, 3, 3)
+    still = demo[:, :1].expand(1, repertoire.n_skills, 3)
     short = torch.full_like(tau, 0.05)
     for identity in (False, True):
         kwargs = dict(identity_covariance=identity)
@@ -153,7 +155,7 @@ def test_no_weight_ablation_is_the_plain_squared_error(repertoire):
 def test_bad_loss_inputs_raise_value_errors(repertoire):
     start, goal, tau = chained_parameters(repertoire, 2, 7)
     demo = torch.zeros(2, 30, 3, dtype=F64)
-    with pytest.raises(ValueError, match=r"tau must have shape \(B=2, C=3\)"):
+    with pytest.raises(ValueError, match=r"tau must have shape \(B=2, C=4\)"):
         covariance_weighted_loss(repertoire, start, goal, tau[:, :2], demo)
     with pytest.raises(ValueError, match="xi0 must have shape"):
         covariance_weighted_loss(repertoire, start[:1], goal, tau, demo)
@@ -165,3 +167,29 @@ def test_bad_loss_inputs_raise_value_errors(repertoire):
         covariance_weighted_loss(repertoire, start, goal, tau * 0, demo)
     with pytest.raises(ValueError, match="non-finite"):
         covariance_weighted_loss(repertoire, start, goal, tau, demo * np.nan)
+
+
+def test_log_det_adds_the_price_of_each_window_and_stays_non_negative(repertoire):
+    start, goal, tau = chained_parameters(repertoire, 1, 8)
+    demo = unsegmented_demo(repertoire, start, goal, tau, extra_steps=0)  # a perfect fit: Eq. 6 is 0
+    kwargs = dict(temperature=1e-5, hold_last=False, precision_grid=2001)
+    plain = covariance_weighted_loss(repertoire, start, goal, tau, demo, **kwargs)
+    nll = covariance_weighted_loss(repertoire, start, goal, tau, demo, log_det=True, **kwargs)
+    assert float(plain) < 1e-6
+    # By hand: per sample, log det Sigma_c(z) - D log(floor) of the skill whose window holds it.
+    starts = torch.cumsum(tau[0], 0) - tau[0]
+    floor = repertoire.covariance.eig_floor
+    total = 0.0
+    for j in range(demo.shape[1]):
+        for c in range(repertoire.n_skills):
+            u = j * DT - float(starts[c])
+            if 0 <= u <= float(tau[0, c]):
+                z = torch.full((repertoire.n_skills, 1), u / float(tau[0, c]), dtype=F64)
+                total += float(-torch.logdet(repertoire.precision(z)[c, 0].double())) - 3 * np.log(floor)
+    expected = total / demo.shape[1]
+    assert expected > 0
+    assert float(nll) == pytest.approx(expected, rel=2e-3)
+    # With the identity (MiLa-NoWeight) there is no Sigma, so nothing is added.
+    identity = dict(identity_covariance=True, **kwargs)
+    assert float(covariance_weighted_loss(repertoire, start, goal, tau, demo + 0.01, log_det=True, **identity)) == \
+        pytest.approx(float(covariance_weighted_loss(repertoire, start, goal, tau, demo + 0.01, **identity)))

@@ -24,7 +24,7 @@ def task_parameters(repertoire: SkillRepertoire, batch: int, seed: int = 0):
 
 
 def test_built_from_one_demo_per_skill_each_dmp_reproduces_its_demo(repertoire, skill_demos):
-    assert repertoire.skill_names == ["reach", "place", "push"]
+    assert repertoire.skill_names == ["reach", "place", "approach", "push"]
     for c, name in enumerate(repertoire.skill_names):
         report = repertoire.fit_reports[name]
         assert report.relative_rmse < 0.01, (name, report)
@@ -64,7 +64,7 @@ def test_save_and_restore_through_safetensors_gives_identical_rollouts(repertoir
     xi0, g, tau = task_parameters(repertoire, 5)
     t = torch.linspace(-0.5, 4.0, 47, dtype=F64)
     assert torch.equal(restored.rollout(xi0, g, tau, t), repertoire.rollout(xi0, g, tau, t))
-    z = torch.rand(5, 3, 11)
+    z = torch.rand(5, repertoire.n_skills, 11)
     assert torch.equal(restored.precision(z), repertoire.precision(z))
     assert torch.equal(restored.rollout_concatenated(xi0, g, tau).positions,
                        repertoire.rollout_concatenated(xi0, g, tau).positions)
@@ -90,7 +90,8 @@ def test_a_float32_checkpoint_restores_into_a_fresh_module(repertoire, tmp_path)
 
 def test_restoring_into_a_different_configuration_is_refused(repertoire):
     state = repertoire.state_dict()
-    renamed = [SkillSpec("reach", 0.0, 1.0), SkillSpec("drop", 1.0, 0.0), SkillSpec("push", 1.0, 1.0)]
+    renamed = [SkillSpec("reach", 0.0, 1.0), SkillSpec("drop", 1.0, 0.0), SkillSpec("approach", 0.0, 0.0),
+               SkillSpec("push", 1.0, 1.0)]
     with pytest.raises(ValueError, match="built for different skills"):
         SkillRepertoire(renamed).load_state_dict(state)
     with pytest.raises(ValueError, match="different DMPConfig"):
@@ -98,11 +99,11 @@ def test_restoring_into_a_different_configuration_is_refused(repertoire):
 
 
 def test_gripper_behaviour_of_each_skill(repertoire):
-    # Default skills: reach opens then grasps, place carries then releases, push stays open.
+    # Default skills: reach opens then grasps, place carries then releases, approach and push stay open.
     t = torch.tensor([0.0, 1.0, 5.0])
-    tau = torch.full((3,), 2.0)
+    tau = torch.full((4,), 2.0)
     command = repertoire.gripper(t, tau)
-    assert command.tolist() == [[0.0, 0.0, 1.0], [1.0, 1.0, 0.0], [0.0, 0.0, 0.0]]
+    assert command.tolist() == [[0.0, 0.0, 1.0], [1.0, 1.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]]
     assert repertoire.gripper(t, torch.tensor(2.0), skill="place").tolist() == [1.0, 1.0, 0.0]
     per_env = repertoire.gripper(t, torch.full((2,), 2.0), skill=torch.tensor([0, 1]))
     assert per_env.tolist() == [[0.0, 0.0, 1.0], [1.0, 1.0, 0.0]]
@@ -122,7 +123,7 @@ def test_concatenated_rollout_chains_skills_on_a_10hz_grid(repertoire):
                 continue
             assert out.mask[b, j]
             c = int(out.skill[b, j])
-            assert starts[c] <= t + 1e-9 and (t < starts[c] + tau[b, c] or c == 2)
+            assert starts[c] <= t + 1e-9 and (t < starts[c] + tau[b, c] or c == repertoire.n_skills - 1)
             assert torch.allclose(out.positions[b, j], per_skill[c, j])
             assert float(out.gripper[b, j]) == repertoire.specs[c].gripper_during
     # Chained parameters give a continuous trajectory: no jump larger than the motion per step.
@@ -141,7 +142,7 @@ def test_closed_loop_step_with_each_env_in_its_own_skill(repertoire):
 
 
 def test_bad_repertoire_inputs_raise_value_errors(skill_demos):
-    with pytest.raises(ValueError, match=r"missing \['push'\]"):
+    with pytest.raises(ValueError, match=r"missing \['approach', 'push'\]"):
         SkillRepertoire.from_demos(DEFAULT_SKILL_SPECS, {"reach": skill_demos["reach"], "place": skill_demos["place"]})
     with pytest.raises(ValueError, match="skill 'place' has 2 demo"):
         SkillRepertoire.from_demos(DEFAULT_SKILL_SPECS, {**skill_demos, "place": skill_demos["place"][:2]})
@@ -157,13 +158,27 @@ def test_bad_repertoire_inputs_raise_value_errors(skill_demos):
     rep = SkillRepertoire()
     with pytest.raises(ValueError, match="unknown skill 'fly'"):
         rep.skill_index("fly")
-    with pytest.raises(ValueError, match=r"tau must have shape \(B, 3\)"):
-        rep.rollout_concatenated(torch.zeros(2, 3, 3), torch.zeros(2, 3, 3), torch.ones(2, 2))
+    with pytest.raises(ValueError, match=r"tau must have shape \(B, 4\)"):
+        rep.rollout_concatenated(torch.zeros(2, 4, 3), torch.zeros(2, 4, 3), torch.ones(2, 2))
 
 
 def test_a_differently_seeded_demo_set_builds_too():
     demos = skill_demo_set(np.random.default_rng(5), n_demos=6)
     rep = SkillRepertoire.from_demos(DEFAULT_SKILL_SPECS, demos, n_components=6)
     assert all(r.relative_rmse < 0.01 for r in rep.fit_reports.values())
-    eig = torch.linalg.eigvalsh(rep.covariance.covariance(torch.rand(3, 20)).double())
+    eig = torch.linalg.eigvalsh(rep.covariance.covariance(torch.rand(rep.n_skills, 20)).double())
     assert float(eig.min()) >= 1e-6 * (1 - 1e-4)
+
+
+def test_residual_covariance_is_tight_at_the_goals_the_positions_disagree_on(skill_demos):
+    """Sigma of the demos' positions is widest where their goals differ; Sigma of what the DMP
+    does not explain is tight there, since every demo ends at its own goal."""
+    residual = SkillRepertoire.from_demos(DEFAULT_SKILL_SPECS, skill_demos, n_components=4)
+    position = SkillRepertoire.from_demos(DEFAULT_SKILL_SPECS, skill_demos, n_components=4, covariance_of="position")
+    end = torch.ones(residual.n_skills, 1, dtype=F64)
+    spread_residual = torch.linalg.eigvalsh(residual.covariance.covariance(end).double()).amax(-1).sqrt()
+    spread_position = torch.linalg.eigvalsh(position.covariance.covariance(end).double()).amax(-1).sqrt()
+    assert float(spread_position.min()) > 0.01, spread_position  # goals drawn 2 cm apart
+    assert bool((spread_residual < 0.4 * spread_position).all()), (spread_residual, spread_position)
+    with pytest.raises(ValueError, match="covariance_of"):
+        SkillRepertoire.from_demos(DEFAULT_SKILL_SPECS, skill_demos, covariance_of="velocity")

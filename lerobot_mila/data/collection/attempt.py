@@ -45,7 +45,7 @@ class AttemptResult:
     states: np.ndarray | None = None  # (T, 11) float32
     actions: np.ndarray | None = None  # (T, 4) float32
     stages: np.ndarray | None = None  # (T,) int64, the env's stage
-    skills: np.ndarray | None = None  # (T,) int64, the demonstrator's skill (0 reach, 1 place, 2 push)
+    primitives: np.ndarray | None = None  # (T,) int64, the demonstrator's motion primitive (demonstrator.Primitive)
     timings: dict[str, float] = field(default_factory=dict)
 
     def __len__(self) -> int:
@@ -134,6 +134,6 @@ def run_attempt(task: AttemptTask) -> AttemptResult:
         states=np.stack(record.states[:n]).astype(np.float32),
         actions=np.stack(record.actions).astype(np.float32),
         stages=np.asarray(record.stages[:n], dtype=np.int64),
-        skills=np.asarray(record.skills, dtype=np.int64),
+        primitives=np.asarray(record.primitives, dtype=np.int64),
         timings=timings,
     )

@@ -1,7 +1,9 @@
 """What an attempt becomes in the dataset: its episodes (segments), or the reason it is dropped.
 
 An attempt of the meta and one-shot sets gives one episode; one of the skills set gives one
-episode per skill (reach, place, push), cut from an expert episode whose skills ran once each.
+episode per skill (reach, place, approach, push: the demonstrator's motion primitives), cut from
+an expert episode whose primitives ran once each, in order; the hand's rest at the end, while
+the basket comes to rest (Primitive.HOLD), belongs to no skill.
 """
 
 from __future__ import annotations
@@ -12,6 +14,7 @@ import numpy as np
 
 from lerobot_mila.data.collection.attempt import AttemptResult
 from lerobot_mila.data.collection.spec import SKILL_NAMES, SKILL_TASKS
+from lerobot_mila.data.demonstrator import Primitive
 
 @dataclass(frozen=True)
 class Segment:
@@ -38,9 +41,10 @@ def segments_for(kind: str, result: AttemptResult) -> tuple[list[Segment], str]:
         return [], result.failure_reason or "the demonstrator did not solve the task"
     if kind != "skills":
         return [Segment(result.task, 0, len(result))], ""
-    runs = skill_runs(result.skills)
+    runs = [run for run in skill_runs(result.primitives) if run[0] != Primitive.HOLD]
     order = [skill for skill, _, _ in runs]
     if order != list(range(len(SKILL_NAMES))):
-        names = ",".join(SKILL_NAMES[min(s, len(SKILL_NAMES) - 1)] for s in order)
-        return [], f"skills ran as {names}, not once each in order (a re-grasp): not a clean skill demonstration"
+        names = ",".join(Primitive(s).name.lower() for s in order)
+        return [], (f"skills ran as {names}, not once each in order (a re-grasp or a second push): "
+                    "not a clean skill demonstration")
     return [Segment(SKILL_TASKS[s], a, b, SKILL_NAMES[s]) for s, a, b in runs], ""

@@ -13,7 +13,9 @@ from dataclasses import dataclass, field
 from lerobot.configs import FeatureType, NormalizationMode, PreTrainedConfig
 from lerobot.optim import AdamConfig
 
-from lerobot_mila.primitives import SkillSpec
+from lerobot_mila.primitives import DEFAULT_SKILL_SPECS, SkillSpec
+
+from .encoder import ENCODERS
 
 ADAPT_SCOPES = ("all", "head")
 
@@ -48,20 +50,36 @@ class MilaConfig(PreTrainedConfig):
     """Control rate of the datasets and the env; the DMPs' time step is 1 / fps."""
 
     # ------------------------------------------------------------------ skill repertoire
-    skill_names: list[str] = field(default_factory=lambda: ["reach", "place", "push"])
-    skill_gripper_during: list[float] = field(default_factory=lambda: [0.0, 1.0, 0.0])
-    skill_gripper_at_end: list[float] = field(default_factory=lambda: [1.0, 0.0, 0.0])
-    skill_loss_weights: list[float] = field(default_factory=lambda: [1.0, 1.0, 1.0])
+    skill_names: list[str] = field(default_factory=lambda: [s.name for s in DEFAULT_SKILL_SPECS])
+    """reach, place, approach, push: the push subtask is two DMPs (see DEFAULT_SKILL_SPECS)."""
+    skill_gripper_during: list[float] = field(default_factory=lambda: [s.gripper_during for s in DEFAULT_SKILL_SPECS])
+    skill_gripper_at_end: list[float] = field(default_factory=lambda: [s.gripper_at_end for s in DEFAULT_SKILL_SPECS])
+    skill_loss_weights: list[float] = field(default_factory=lambda: [s.loss_weight for s in DEFAULT_SKILL_SPECS])
     """gamma_c of Eq. 6."""
+    tied_dims: list[list[int]] = field(default_factory=lambda: [[0, 1]])
+    """Groups of end-effector axes whose DMPs share one profile (fit_dmp's tied_dims): with x and
+    y tied a skill moves on the straight line from its start to its goal in the table plane,
+    whatever the direction; fitted per axis, a push demoed along x bends when the goal lies
+    along y. [] fits every axis on its own."""
     dmp_n_basis: int = 10
     covariance_components: int = 8
     covariance_eig_floor: float = 1e-6
+    covariance_of: str = "residual"
+    """Sigma_c(t) of what the skill's DMP does not explain in each demo ("residual"), or of the
+    demos' positions ("position"); SkillRepertoire.from_demos says why residual."""
     identity_covariance: bool = False
     """MiLa-NoWeight: Sigma_c(t) replaced by the identity in the loss."""
+    covariance_log_det: bool = True
+    """Add log det Sigma_c(t) to Eq. 6's Mahalanobis terms (the Gaussian negative log-likelihood,
+    primitives/loss.py says why): without it the learned durations stretch the wide skills over
+    the demo and push the tight ones (approach, push) past its end. No effect with the identity."""
 
     # ------------------------------------------------------------------ network
     image_size: int = 64
+    encoder: str = "keypoints"
+    """"keypoints" (spatial softmax) or "flatten" (policies/mila/encoder.py compares them)."""
     encoder_channels: list[int] = field(default_factory=lambda: [32, 32, 64, 64])
+    encoder_keypoints: int = 32
     embedding_dim: int = 64
     head_hidden_dim: int = 128
     workspace_low: list[float] = field(default_factory=lambda: [0.20, -0.36, 0.012])
@@ -70,7 +88,9 @@ class MilaConfig(PreTrainedConfig):
     """A predicted duration stays within [prior / f, prior * f] of the skill's mean demo duration."""
 
     # ------------------------------------------------------------------ meta-learning
-    inner_lr: float = 0.1
+    inner_lr: float = 0.003
+    """On a fresh network one inner step on a test demo took Eq. 6 from 31.8 to 17.3 at 0.003; at
+    0.01 to 43.3 and at 0.1 to 91.7 (the durations ran to their bound)."""
     inner_steps: int = 1
     first_order: bool = False
     """First-order MAML: cheaper, but the goal-image embedding (used only by the inner step)
@@ -88,6 +108,13 @@ class MilaConfig(PreTrainedConfig):
     Eq. 6 can be lowered by moving demo samples into low-precision stretches (the held end of the
     last skill) instead of fitting them; on the tiny test data lerobot-train with 0 shrank every
     duration to its lower bound within 50 steps (3.5 s planned for 10 s demos)."""
+    duration_prior_weight: float = 1.0
+    """Weight of a log-normal prior on each tau_c from the skills dataset's durations
+    (meta_learning.duration_prior_loss). Why: while the goals are still wrong, Eq. 6 is far
+    cheaper where Sigma is wide (reach, place) than where it is tight (approach, push at one
+    height), and stretching the wide skills over the whole demo moves the tight ones past its
+    end: one inner step at inner_lr 0.1 on a fresh network did exactly that (taus x 3). 0 turns
+    it off."""
     pairing_seed: int = 0
     exclude_episodes: list[int] = field(default_factory=list)
     """Training episodes MiLa ignores (too short, or the only demo of their task). The policy
@@ -103,6 +130,10 @@ class MilaConfig(PreTrainedConfig):
     """A skill ends (its end-of-skill gripper command is issued) once tau has passed and the arm
     is this close to its goal, or max_overrun_s after tau at the latest."""
     max_overrun_s: float = 1.5
+    resync_m: float = 0.05
+    """The DMP integrates the commanded point, which leads the hand as the demos' commands did;
+    when the arm is pulled further than this from it (a push on the arm), the DMP restarts from
+    the measured position (policies/mila/planner.py says why)."""
     adaptation_steps: int | None = None
     """Inner steps on a one-shot demo at evaluation (default: inner_steps)."""
 
@@ -129,11 +160,19 @@ class MilaConfig(PreTrainedConfig):
             if len(getattr(self, name)) != n:
                 raise ValueError(f"--policy.{name} needs one value per skill {self.skill_names}, got {getattr(self, name)}")
         self.skill_specs  # validates names and values
+        if any(len(group) < 2 or not all(0 <= d < 3 for d in group) for group in self.tied_dims) or len(
+                {d for group in self.tied_dims for d in group}) != sum(len(group) for group in self.tied_dims):
+            raise ValueError(f"--policy.tied_dims={self.tied_dims}: disjoint groups of >= 2 axes among 0, 1, 2 "
+                             "(e.g. [[0,1]]), or [] for none")
         if len(self.workspace_low) != 3 or len(self.workspace_high) != 3 or any(
             lo >= hi for lo, hi in zip(self.workspace_low, self.workspace_high)):
             raise ValueError("--policy.workspace_low/high must be 3 values each with low < high")
         if len(self.ee_position_indices) != 3:
             raise ValueError("--policy.ee_position_indices must name the 3 state indices of the end-effector xyz")
+        if self.covariance_of not in ("residual", "position"):
+            raise ValueError(f"--policy.covariance_of={self.covariance_of!r}: choose residual or position")
+        if self.encoder not in ENCODERS:
+            raise ValueError(f"--policy.encoder={self.encoder!r}: choose one of {ENCODERS}")
         if self.adapt_scope not in ADAPT_SCOPES:
             raise ValueError(f"--policy.adapt_scope={self.adapt_scope!r}: choose one of {ADAPT_SCOPES}")
         if self.inner_steps < 0 or (self.adaptation_steps is not None and self.adaptation_steps < 0):

@@ -89,6 +89,7 @@ def fit_repertoire(config) -> SkillRepertoire:
     repertoire = SkillRepertoire.from_demos(
         config.skill_specs, demos, dt=config.dt, dmp_config=DMPConfig(n_basis=config.dmp_n_basis),
         n_components=config.covariance_components, eig_floor=config.covariance_eig_floor,
+        tied_dims=tuple(tuple(group) for group in config.tied_dims), covariance_of=config.covariance_of,
     )
     logger.info("MiLa: skill repertoire fitted from %s: %s", describe(meta),
                 {n: len(d) for n, d in demos.items()})

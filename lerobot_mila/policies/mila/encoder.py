@@ -1,4 +1,10 @@
-"""A small convolutional image encoder, trained from scratch (no downloaded weights).
+"""Small convolutional image encoders, trained from scratch (no downloaded weights).
+
+`keypoints` (the default) ends in spatial-softmax keypoints, `flatten` flattens its last small
+feature map. Measured on glance -> goal regression (supervised, a diagnostic only: 66 training
+episodes, 20 held-out ones with new objects, 64 px, 1000 Adam steps): median goal error on the
+held-out episodes 3.0 cm with keypoints against 5.4 cm with flatten, which fits its training
+episodes to 0.5 cm and generalises worse.
 
 GroupNorm rather than BatchNorm: MAML evaluates the network functionally on one demo at a
 time, and batch statistics of a handful of frames (or running statistics that differ between
@@ -40,3 +46,42 @@ class ImageEncoder(nn.Module):
     def forward(self, images: torch.Tensor) -> torch.Tensor:
         features = self.conv(images * 2.0 - 1.0)
         return torch.relu(self.project(features.flatten(1)))
+
+
+ENCODERS = ("keypoints", "flatten")
+
+
+def make_encoder(kind: str, channels: list[int], embedding_dim: int, image_size: int, keypoints: int) -> nn.Module:
+    if kind == "keypoints":
+        return KeypointEncoder(channels, embedding_dim, image_size, keypoints)
+    if kind == "flatten":
+        return ImageEncoder(channels, embedding_dim, image_size)
+    raise ValueError(f"--policy.encoder={kind!r}: choose one of {ENCODERS}")
+
+
+class KeypointEncoder(nn.Module):
+    """(N, 3, S, S) in [0, 1] -> (N, embedding_dim) through spatial-softmax keypoints (Finn et
+    al.'s deep spatial autoencoder, LeRobot's `SpatialSoftmax`): each keypoint channel's
+    soft-argmax is an image position, which is what a goal in the table plane is read from.
+    Two stride-2 convolutions, then stride 1, so the keypoints live on an S/4 grid."""
+
+    def __init__(self, channels: list[int], embedding_dim: int, image_size: int, keypoints: int = 32):
+        super().__init__()
+        # Here, not at the top: LeRobot's diffusion module takes ~4 s to import (diffusers), a
+        # cost only a policy with this encoder should pay.
+        from lerobot.policies.diffusion.modeling_diffusion import SpatialSoftmax
+
+        layers, in_ch = [], 3
+        for i, out_ch in enumerate(channels):
+            stride = 2 if i < 2 else 1
+            layers += [nn.Conv2d(in_ch, out_ch, 3, stride=stride, padding=1), nn.GroupNorm(min(8, out_ch), out_ch), nn.ReLU()]
+            in_ch = out_ch
+        self.conv = nn.Sequential(*layers)
+        with torch.no_grad():
+            shape = self.conv(torch.zeros(1, 3, image_size, image_size)).shape[1:]
+        self.keypoints = SpatialSoftmax(tuple(shape), num_kp=keypoints)
+        self.project = nn.Linear(2 * keypoints, embedding_dim)
+
+    def forward(self, images: torch.Tensor) -> torch.Tensor:
+        points = self.keypoints(self.conv(images * 2.0 - 1.0))
+        return torch.relu(self.project(points.flatten(1)))

@@ -21,15 +21,16 @@ import math
 import torch
 from torch import nn
 
-from .encoder import ImageEncoder
+from .encoder import make_encoder
 
 
 class HighLevelPolicy(nn.Module):
     def __init__(self, n_skills: int, image_size: int, channels: list[int], embedding_dim: int, hidden_dim: int,
-                 workspace_low: list[float], workspace_high: list[float], max_duration_factor: float):
+                 workspace_low: list[float], workspace_high: list[float], max_duration_factor: float,
+                 encoder: str = "keypoints", keypoints: int = 32):
         super().__init__()
         self.n_skills = n_skills
-        self.encoder = ImageEncoder(channels, embedding_dim, image_size)
+        self.encoder = make_encoder(encoder, channels, embedding_dim, image_size, keypoints)
         self.goal_embedding = nn.Linear(embedding_dim, embedding_dim)
         # z0 stands in for the goal image's embedding when no goal image exists (meta-test).
         self.z0 = nn.Parameter(torch.zeros(embedding_dim))

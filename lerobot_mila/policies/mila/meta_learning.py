@@ -58,11 +58,12 @@ def plan_demo(net: HighLevelPolicy, params: Params, repertoire: SkillRepertoire,
 
 
 def plan_loss(repertoire: SkillRepertoire, plan: Plan, demo: Demo, *, identity_covariance: bool,
-              scale: float) -> torch.Tensor:
+              scale: float, log_det: bool = False) -> torch.Tensor:
     """Eq. 6 (gamma_c from the skill specs) between the concatenated rollouts and the demo."""
     loss = covariance_weighted_loss(
         repertoire, plan.start.unsqueeze(0), plan.goal.unsqueeze(0), plan.duration.unsqueeze(0),
         demo.trajectory.unsqueeze(0).to(plan.goal.dtype), identity_covariance=identity_covariance,
+        log_det=log_det and not identity_covariance,
     )
     return loss * scale
 
@@ -73,12 +74,23 @@ def duration_loss(plan: Plan, demo: Demo, dt: float) -> torch.Tensor:
     return ((plan.duration.sum() - length) / length) ** 2
 
 
+def duration_prior_loss(plan: Plan, repertoire: SkillRepertoire, min_log_std: float = 0.1) -> torch.Tensor:
+    """Mean over skills of ((log tau_c - log mean_c) / s_c)^2, with mean_c and std_c the skills
+    dataset's durations (s_c = std_c / mean_c, at least min_log_std): a log-normal prior on each
+    duration, which no segmentation is needed for."""
+    mean = repertoire.duration_mean.to(plan.duration.dtype)
+    spread = (repertoire.duration_std.to(plan.duration.dtype) / mean).clamp_min(min_log_std)
+    return (((plan.duration.log() - mean.log()) / spread) ** 2).mean()
+
+
 def demo_loss(net, params, repertoire, demo, config, *, use_goal_image: bool) -> tuple[torch.Tensor, Plan]:
     plan = plan_demo(net, params, repertoire, demo, use_goal_image=use_goal_image)
     loss = plan_loss(repertoire, plan, demo, identity_covariance=config.identity_covariance,
-                     scale=config.effective_loss_scale)
+                     scale=config.effective_loss_scale, log_det=config.covariance_log_det)
     if config.duration_loss_weight > 0:
         loss = loss + config.duration_loss_weight * duration_loss(plan, demo, repertoire.dt)
+    if config.duration_prior_weight > 0:
+        loss = loss + config.duration_prior_weight * duration_prior_loss(plan, repertoire)
     return loss, plan
 
 

@@ -56,7 +56,7 @@ class MilaPolicy(PreTrainedPolicy):
             n_skills=len(config.skill_names), image_size=config.image_size, channels=list(config.encoder_channels),
             embedding_dim=config.embedding_dim, hidden_dim=config.head_hidden_dim,
             workspace_low=list(config.workspace_low), workspace_high=list(config.workspace_high),
-            max_duration_factor=config.max_duration_factor,
+            max_duration_factor=config.max_duration_factor, encoder=config.encoder, keypoints=config.encoder_keypoints,
         )
         self.episodes: EpisodeIndex | None = None
         if dataset_meta is not None:
@@ -66,7 +66,7 @@ class MilaPolicy(PreTrainedPolicy):
             self.episodes = EpisodeIndex(dataset_meta, config)
         self._pairing_rng = np.random.default_rng(config.pairing_seed)
         self.executor = SubtaskExecutor(self.repertoire, config.dt, config.settle_s, config.goal_tolerance_m,
-                                        config.max_overrun_s)
+                                        config.max_overrun_s, config.resync_m)
         self._adapted: dict[str, dict[str, Tensor]] = {}
         self._adaptation_index: EpisodeIndex | None = None
         self._warned_tasks: set[str] = set()
