@@ -160,8 +160,9 @@ class MilaConfig(PreTrainedConfig):
             if len(getattr(self, name)) != n:
                 raise ValueError(f"--policy.{name} needs one value per skill {self.skill_names}, got {getattr(self, name)}")
         self.skill_specs  # validates names and values
-        if any(len(group) < 2 or not all(0 <= d < 3 for d in group) for group in self.tied_dims) or len(
-                {d for group in self.tied_dims for d in group}) != sum(len(group) for group in self.tied_dims):
+        tied_axes = [d for group in self.tied_dims for d in group]
+        if (any(len(group) < 2 for group in self.tied_dims) or len(set(tied_axes)) != len(tied_axes)
+                or not all(0 <= d < 3 for d in tied_axes)):
             raise ValueError(f"--policy.tied_dims={self.tied_dims}: disjoint groups of >= 2 axes among 0, 1, 2 "
                              "(e.g. [[0,1]]), or [] for none")
         if len(self.workspace_low) != 3 or len(self.workspace_high) != 3 or any(

@@ -1,0 +1,30 @@
+"""MilaConfig: the defaults name the demonstrator's primitives, and bad values name their flag."""
+
+from __future__ import annotations
+
+import pytest
+
+from lerobot_mila.data.demonstrator import Primitive
+from lerobot_mila.policies.mila.configuration_mila import MilaConfig
+
+
+def test_default_skills_are_the_demonstrators_primitives_in_order():
+    config = MilaConfig()
+    assert config.skill_names == [p.name.lower() for p in Primitive if p != Primitive.HOLD]
+    assert config.skill_gripper_during == [0.0, 1.0, 0.0, 0.0]
+    assert config.skill_gripper_at_end == [1.0, 0.0, 0.0, 0.0]
+    assert config.tied_dims == [[0, 1]]
+
+
+@pytest.mark.parametrize("values, flag", [
+    (dict(tied_dims=[[0]]), "--policy.tied_dims"),
+    (dict(tied_dims=[[0, 1], [1, 2]]), "--policy.tied_dims"),
+    (dict(tied_dims=[[0, 3]]), "--policy.tied_dims"),
+    (dict(encoder="resnet"), "--policy.encoder"),
+    (dict(covariance_of="velocity"), "--policy.covariance_of"),
+    (dict(skill_names=["reach", "place", "push"]), "--policy.skill_gripper_during"),
+])
+def test_bad_values_name_their_flag(values, flag):
+    with pytest.raises(ValueError, match=flag):
+        MilaConfig(**values)
+    assert MilaConfig(tied_dims=[]).tied_dims == []
