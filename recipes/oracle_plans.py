@@ -10,6 +10,8 @@ demonstrator solves the episode once, every segment's goal is where its commande
 the segment's end and its duration the segment's length, and the env is then reset to the same
 seed and run by the executor with those plans (one glance per segment, closed-loop DMPs from the
 measured state, exactly as `select_action` does). A failure here cannot be fixed by training.
+The plans come from the clean episode of each seed, also for the other variants, which then
+run the same plans under their occlusions and pushes.
 
 The repertoire is MiLa's default (MilaConfig: reach, place, approach, push, x/y tied), fitted
 the way the skills dataset is: from expert episodes on the training objects whose primitives
@@ -106,17 +108,23 @@ def main(argv: list[str] | None = None) -> int:
     started = time.time()
     repertoire = fit_from_expert(args.demos_per_skill, config)
     results = {}
+    # The plans come from the expert's clean episode of each seed (a seed gives the same layout in
+    # every variant): a plan is what one glance at the scene could give, and the expert's own
+    # episode under pushes holds its recoveries (a re-approach inside the push) that no plan has.
+    planner_env = MilaPandaEnv(task="clean", object_set="test", image_height=32, image_width=32)
     for variant in args.variants:
         env = MilaPandaEnv(task=variant, object_set="test", image_height=32, image_width=32)
         rows = []
         for seed in tqdm(range(TEST_SEED, TEST_SEED + args.episodes), desc=f"oracle plans, {variant}"):
-            record = run_expert_episode(env, seed)
-            plan = oracle_plan(record, repertoire.n_skills, config.dt)
-            row = {"seed": seed, "expert_success": record.success}
+            clean = run_expert_episode(planner_env, seed)
+            plan = oracle_plan(clean, repertoire.n_skills, config.dt)
+            expert = clean if variant == "clean" else run_expert_episode(env, seed)
+            row = {"seed": seed, "expert_success": expert.success}
             row.update(run_plan(env, seed, plan, repertoire, config) if plan else {"success": False, "stage": -1})
             rows.append(row)
         env.close()
         results[variant] = rows
+    planner_env.close()
     summary = {v: {"episodes": len(r), "expert_success": sum(x["expert_success"] for x in r),
                    "oracle_success": sum(x["success"] for x in r),
                    "reached_push_stage": sum(x["stage"] >= 2 for x in r)} for v, r in results.items()}
