@@ -14,6 +14,7 @@ def test_default_skills_are_the_demonstrators_primitives_in_order():
     assert config.skill_gripper_during == [0.0, 1.0, 0.0, 0.0]
     assert config.skill_gripper_at_end == [1.0, 0.0, 0.0, 0.0]
     assert config.tied_dims == [[0, 1]]
+    assert MilaConfig(tied_dims=[]).tied_dims == []  # every axis fitted on its own
 
 
 @pytest.mark.parametrize("values, flag", [
@@ -27,4 +28,3 @@ def test_default_skills_are_the_demonstrators_primitives_in_order():
 def test_bad_values_name_their_flag(values, flag):
     with pytest.raises(ValueError, match=flag):
         MilaConfig(**values)
-    assert MilaConfig(tied_dims=[]).tied_dims == []
