@@ -43,8 +43,11 @@ def test_meta_loss_falls_within_a_few_dozen_steps(policy_datasets, frame_cache_d
     first, last = np.mean(losses[:5]), np.mean(losses[-5:])
     assert last < 0.6 * first, f"meta-loss went {first:.4f} -> {last:.4f}"
     assert metrics["goal_error_m"] < 0.8 * first_goal_error, (first_goal_error, metrics["goal_error_m"])
-    for key in ("outer_loss", "inner_loss", "goal_error_m", "duration_pred_s", "demo_length_s", "tau_reach_s"):
+    for key in ("outer_loss", "inner_loss", "goal_error_m", "duration_pred_s", "demo_length_s", "tau_reach_s",
+                "goal_error_push_m"):
         assert np.isfinite(metrics[key])
+    per_skill = [metrics[f"goal_error_{name}_m"] for name in policy.config.skill_names]
+    assert metrics["goal_error_m"] == pytest.approx(np.mean(per_skill))
 
 
 @pytest.mark.parametrize("policy_type", ["mila", "mila_noweight"])

@@ -113,9 +113,9 @@ def adapt(net: HighLevelPolicy, params: Params, repertoire, demo: Demo, config, 
     return params, losses
 
 
-def goal_error(plan: Plan, demo: Demo, dt: float) -> torch.Tensor:
-    """Mean distance (m) between each predicted goal and where the demo is at that subtask's
+def goal_errors(plan: Plan, demo: Demo, dt: float) -> torch.Tensor:
+    """Per subtask (C,), the distance (m) between its predicted goal and where the demo is at its
     predicted end: a person can read it without knowing Sigma."""
     ends = torch.cumsum(plan.duration.detach(), 0)
     index = torch.clamp(torch.round(ends / dt).long(), max=len(demo) - 1)
-    return (plan.goal.detach() - demo.trajectory[index]).norm(dim=-1).mean()
+    return (plan.goal.detach() - demo.trajectory[index]).norm(dim=-1)

@@ -24,7 +24,7 @@ from .datasets import empty_repertoire, fit_repertoire, open_dataset_meta
 from .encoder import resize_images
 from .episode_index import EpisodeIndex, check_feature
 from .high_level import HighLevelPolicy
-from .meta_learning import adapt, demo_loss, goal_error
+from .meta_learning import adapt, demo_loss, goal_errors
 from .planner import SubtaskExecutor
 
 logger = logging.getLogger(__name__)
@@ -126,16 +126,20 @@ class MilaPolicy(PreTrainedPolicy):
             outer.append(loss)
             if losses:
                 inner_before.append(losses[0])
-            errors.append(float(goal_error(plan, val_demo, config.dt)))
+            errors.append(goal_errors(plan, val_demo, config.dt))
             predicted.append(float(plan.duration.detach().sum()))
             lengths.append((len(val_demo) - 1) * config.dt)
             taus.append(plan.duration.detach())
         per_example = torch.stack(outer)
         tau = torch.stack(taus).mean(0)
+        # Per skill as well: a skill planned on the wrong stretch of the demo (its window off the
+        # true segment) shows up here long before it shows in the mean.
+        per_skill_error = torch.stack(errors).mean(0)
         metrics = {
             "outer_loss": float(per_example.detach().mean()),
             "inner_loss": float(np.mean(inner_before)) if inner_before else float("nan"),
-            "goal_error_m": float(np.mean(errors)),
+            "goal_error_m": float(per_skill_error.mean()),
+            **{f"goal_error_{name}_m": float(e) for name, e in zip(config.skill_names, per_skill_error, strict=True)},
             "duration_pred_s": float(np.mean(predicted)),
             "demo_length_s": float(np.mean(lengths)),
             **{f"tau_{name}_s": float(t) for name, t in zip(config.skill_names, tau, strict=True)},
