@@ -29,7 +29,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from lerobot_mila.data.collection.segments import skill_runs
+from lerobot_mila.data.collection.segments import clean_skill_runs, skill_runs
 from lerobot_mila.data.rollout import run_expert_episode
 from lerobot_mila.envs import MilaPandaEnv
 from lerobot_mila.envs.task import MARKER_TOLERANCE
@@ -49,8 +49,8 @@ def fit_from_expert(demos_per_skill: int, config: MilaConfig) -> SkillRepertoire
     while min(len(d) for d in demos.values()) < demos_per_skill:
         record = run_expert_episode(env, seed)
         seed += 1
-        runs = [run for run in skill_runs(np.asarray(record.primitives)) if run[0] < len(specs)]
-        if not record.success or [skill for skill, _, _ in runs] != list(range(len(specs))):
+        runs, _ = clean_skill_runs(np.asarray(record.primitives))
+        if not record.success or not runs:
             continue
         actions = np.asarray(record.actions)[:, :3].astype(np.float64)
         for skill, start, end in runs:

@@ -280,7 +280,7 @@ class ScriptedDemonstrator:
             return
         to_goal = marker - basket[:2]
         dist = float(np.linalg.norm(to_goal))
-        if self.phase == "plan" or self.push_direction is None:
+        if self.phase == "plan":
             # One straight line per push, fixed when it is planned: the fingers' wide face meets
             # the basket's wall and slides it straight, so the push needs no steering, and a push
             # the demonstrator does not steer is one a DMP can replay.

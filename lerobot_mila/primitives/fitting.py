@@ -140,7 +140,7 @@ def fit_dmp(demo, dt: float, config: DMPConfig = DMPConfig(), *, method: str = "
     dt = check_dt(dt)
     demo = as_demo(demo)
     n, dim = demo.shape
-    tied_dims = _check_tied_dims(tied_dims, dim)
+    tied_dims = check_tied_dims(tied_dims, dim)
     if n < config.n_basis:
         raise ValueError(
             f"demo has {n} samples but the DMP has n_basis={config.n_basis} basis functions per "
@@ -172,7 +172,7 @@ def fit_dmp(demo, dt: float, config: DMPConfig = DMPConfig(), *, method: str = "
     return dmp, report
 
 
-def _check_tied_dims(tied_dims, dim: int) -> tuple[tuple[int, ...], ...]:
+def check_tied_dims(tied_dims, dim: int) -> tuple[tuple[int, ...], ...]:
     groups = tuple(tuple(int(d) for d in group) for group in tied_dims)
     flat = [d for group in groups for d in group]
     if any(not 0 <= d < dim for d in flat) or len(set(flat)) != len(flat) or any(len(g) < 2 for g in groups):

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
-from lerobot_mila.data.collection.segments import skill_runs
+from lerobot_mila.data.collection.segments import clean_skill_runs
 from lerobot_mila.data.rollout import EpisodeRecord, run_expert_episode
 from lerobot_mila.envs import MilaPandaEnv
 from lerobot_mila.envs.objects import load_object_set
@@ -46,11 +46,11 @@ def record_episodes(object_set: str, objects_and_seeds: list[tuple[str, int]], i
         records = []
         for name, seed in objects_and_seeds:
             record = run_expert_episode(env, seed=seed, options={"object": name})
-            order = [p for p, _, _ in skill_runs(np.asarray(record.primitives))]
-            if not record.success or order[:len(SKILLS)] != list(range(len(SKILLS))):
+            runs, why = clean_skill_runs(np.asarray(record.primitives))
+            if not record.success or not runs:
                 # The skills set is cut from these episodes: each primitive must run once, in order.
                 raise RuntimeError(f"expert episode seed={seed} object={name!r} is not a clean demo: success "
-                                   f"{record.success} ({record.failure_reason}), primitives {order}")
+                                   f"{record.success} ({record.failure_reason}) {why}")
             records.append(record)
         return records
     finally:

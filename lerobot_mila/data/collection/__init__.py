@@ -41,7 +41,7 @@ re-exports the same names and stays the command's entry point.
 from lerobot_mila.data.collection.attempt import AttemptResult, AttemptTask, run_attempt
 from lerobot_mila.data.collection.cli import build_parser, main
 from lerobot_mila.data.collection.collector import FAULTS, KILLED_EXIT_CODE, collect, default_root
-from lerobot_mila.data.collection.segments import Segment, segments_for, skill_runs
+from lerobot_mila.data.collection.segments import Segment, clean_skill_runs, segments_for, skill_runs
 from lerobot_mila.data.collection.sidecar import (
     CHECKPOINT_DIR,
     CHECKPOINTED_META,
@@ -106,6 +106,7 @@ __all__ = [
     "parse_image_size",
     "read_sidecar",
     "run_attempt",
+    "clean_skill_runs",
     "segments_for",
     "skill_runs",
 ]

@@ -35,16 +35,23 @@ def skill_runs(skills: np.ndarray) -> list[tuple[int, int, int]]:
     return runs
 
 
+def clean_skill_runs(primitives: np.ndarray) -> tuple[list[tuple[int, int, int]], str]:
+    """(skill, start, end) of each skill of an episode whose primitives ran once each, in order
+    (the final hold left out), or ([], why not)."""
+    runs = [run for run in skill_runs(primitives) if run[0] != Primitive.HOLD]
+    order = [skill for skill, _, _ in runs]
+    if order != list(range(len(SKILL_NAMES))):
+        names = ",".join(Primitive(s).name.lower() for s in order)
+        return [], (f"skills ran as {names}, not once each in order (a re-grasp or a second push): "
+                    "not a clean skill demonstration")
+    return runs, ""
+
+
 def segments_for(kind: str, result: AttemptResult) -> tuple[list[Segment], str]:
     """The episodes an attempt gives (none for a failed one) and, if none, why."""
     if not result.success:
         return [], result.failure_reason or "the demonstrator did not solve the task"
     if kind != "skills":
         return [Segment(result.task, 0, len(result))], ""
-    runs = [run for run in skill_runs(result.primitives) if run[0] != Primitive.HOLD]
-    order = [skill for skill, _, _ in runs]
-    if order != list(range(len(SKILL_NAMES))):
-        names = ",".join(Primitive(s).name.lower() for s in order)
-        return [], (f"skills ran as {names}, not once each in order (a re-grasp or a second push): "
-                    "not a clean skill demonstration")
-    return [Segment(SKILL_TASKS[s], a, b, SKILL_NAMES[s]) for s, a, b in runs], ""
+    runs, reason = clean_skill_runs(result.primitives)
+    return [Segment(SKILL_TASKS[s], a, b, SKILL_NAMES[s]) for s, a, b in runs], reason

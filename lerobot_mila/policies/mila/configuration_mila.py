@@ -14,6 +14,7 @@ from lerobot.configs import FeatureType, NormalizationMode, PreTrainedConfig
 from lerobot.optim import AdamConfig
 
 from lerobot_mila.primitives import DEFAULT_SKILL_SPECS, SkillSpec
+from lerobot_mila.primitives.fitting import check_tied_dims
 
 from .encoder import ENCODERS
 
@@ -160,11 +161,10 @@ class MilaConfig(PreTrainedConfig):
             if len(getattr(self, name)) != n:
                 raise ValueError(f"--policy.{name} needs one value per skill {self.skill_names}, got {getattr(self, name)}")
         self.skill_specs  # validates names and values
-        tied_axes = [d for group in self.tied_dims for d in group]
-        if (any(len(group) < 2 for group in self.tied_dims) or len(set(tied_axes)) != len(tied_axes)
-                or not all(0 <= d < 3 for d in tied_axes)):
-            raise ValueError(f"--policy.tied_dims={self.tied_dims}: disjoint groups of >= 2 axes among 0, 1, 2 "
-                             "(e.g. [[0,1]]), or [] for none")
+        try:
+            check_tied_dims(self.tied_dims, 3)
+        except ValueError as err:
+            raise ValueError(f"--policy.tied_dims: {err} (e.g. [[0,1]], or [] for none)") from None
         if len(self.workspace_low) != 3 or len(self.workspace_high) != 3 or any(
             lo >= hi for lo, hi in zip(self.workspace_low, self.workspace_high)):
             raise ValueError("--policy.workspace_low/high must be 3 values each with low < high")
