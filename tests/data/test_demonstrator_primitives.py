@@ -43,3 +43,14 @@ def test_a_clean_episode_runs_each_primitive_once_and_the_approach_ends_behind_t
     off_line = np.abs((path - path[0]) @ np.array([-line[1], line[0]]))
     assert off_line.max() < 0.002, off_line.max()
     assert float(np.linalg.norm(final_basket - marker)) < 0.02
+
+
+def test_an_object_that_slips_into_the_basket_is_pushed_not_grasped_again():
+    # Train seed 10: the pink cylinder slips out of the hand on the way and lands in the basket.
+    # Grasping it there again failed between the walls until the time limit.
+    env = MilaPandaEnv(task="clean", image_height=32, image_width=32)
+    record = run_expert_episode(env, seed=10, options={"object": "pink cylinder"})
+    env.close()
+    order = [p for p, _, _ in skill_runs(np.asarray(record.primitives))]
+    assert order[:3] == [Primitive.REACH, Primitive.PLACE, Primitive.REACH], order  # the slip happened
+    assert record.success, record.failure_reason

@@ -242,3 +242,21 @@ def test_other_bad_construction_arguments():
     with pytest.raises(ValueError, match="not in the object set"):
         env.reset(seed=0, options={"object": "golden egg"})
     env.close()
+
+
+def test_a_basket_sliding_over_the_marker_is_not_on_it(clean_env):
+    """basket_on_marker needs the basket at rest: a demo then ends where the push did."""
+    import mujoco
+
+    env = clean_env.unwrapped
+    env.reset(seed=1)
+    ids, data = env.ids, env.data
+    data.qpos[ids.basket_qpos : ids.basket_qpos + 2] = env.layout.marker_xy
+    data.qvel[ids.basket_qvel : ids.basket_qvel + 3] = [0.05, 0.0, 0.0]  # sliding at 5 cm/s
+    mujoco.mj_forward(env.model, data)
+    env._update_task()
+    assert not env._state.basket_on_marker
+    data.qvel[ids.basket_qvel : ids.basket_qvel + 6] = 0.0
+    mujoco.mj_forward(env.model, data)
+    env._update_task()
+    assert env._state.basket_on_marker
