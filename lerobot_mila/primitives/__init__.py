@@ -6,6 +6,7 @@ from .covariance import SkillCovariance
 from .dmp import DMP, DMPBasis, DMPConfig, cubic_lookup, hermite_coefficients
 from .fitting import FIT_METHODS, FitReport, evaluate_fit, fit_dmp
 from .loss import covariance_weighted_loss, skill_windows
+from .segmentation import Segmentation, segment_demo
 from .repertoire import (
     DEFAULT_SKILL_SPECS,
     ConcatenatedRollout,
@@ -24,6 +25,7 @@ __all__ = [
     "FitReport",
     "SkillCovariance",
     "SkillRepertoire",
+    "Segmentation",
     "SkillSpec",
     "covariance_weighted_loss",
     "evaluate_fit",
@@ -31,5 +33,6 @@ __all__ = [
     "cubic_lookup",
     "hermite_coefficients",
     "parse_skill_specs",
+    "segment_demo",
     "skill_windows",
 ]

@@ -15,7 +15,9 @@ from lerobot_mila.policies.mila.meta_learning import (
     duration_prior_loss,
     plan_demo,
     plan_loss,
+    segment_duration_loss,
 )
+from lerobot_mila.data.collection.segments import clean_skill_runs
 from lerobot_mila.primitives import covariance_weighted_loss
 
 
@@ -30,7 +32,7 @@ def test_meta_loss_falls_within_a_few_dozen_steps(policy_datasets, frame_cache_d
     optimizer = torch.optim.Adam(policy.get_optim_params(), lr=1e-2)
     episodes = policy.episodes.episodes
     rng = np.random.default_rng(0)
-    losses = []
+    losses, tau_errors = [], []
     for _ in range(60):
         batch = frame_batch(policy, rng.choice(episodes, size=2).tolist())
         loss, metrics = policy.forward(batch)
@@ -40,14 +42,29 @@ def test_meta_loss_falls_within_a_few_dozen_steps(policy_datasets, frame_cache_d
         losses.append(float(loss.detach()))
         if len(losses) == 1:
             first_goal_error = metrics["goal_error_m"]
+        tau_errors.append(metrics["tau_error_s"])
     first, last = np.mean(losses[:5]), np.mean(losses[-5:])
     assert last < 0.6 * first, f"meta-loss went {first:.4f} -> {last:.4f}"
     assert metrics["goal_error_m"] < 0.8 * first_goal_error, (first_goal_error, metrics["goal_error_m"])
+    # The durations learn where each skill runs in each demo (the segmentation target).
+    first, last = np.mean(tau_errors[:5]), np.mean(tau_errors[-5:])
+    assert last < 0.5 * first, f"duration error went {first:.3f} -> {last:.3f} s"
     for key in ("outer_loss", "inner_loss", "goal_error_m", "duration_pred_s", "demo_length_s", "tau_reach_s",
                 "goal_error_push_m"):
         assert np.isfinite(metrics[key])
     per_skill = [metrics[f"goal_error_{name}_m"] for name in policy.config.skill_names]
     assert metrics["goal_error_m"] == pytest.approx(np.mean(per_skill))
+
+
+def test_the_demos_are_segmented_where_the_demonstrator_switched_primitives(training_policy, policy_datasets):
+    # Inferred from the trajectory by the repertoire; the demonstrator's own switches (never
+    # given to the policy) are the truth here.
+    dt = training_policy.config.dt
+    for episode, record in enumerate(policy_datasets.train_records):
+        runs, _ = clean_skill_runs(np.asarray(record.primitives))
+        true = np.array([(end - start) * dt for _, start, end in runs])
+        inferred = training_policy.episodes.demo(episode).segment_durations.numpy()
+        assert np.abs(inferred - true).max() <= 0.3 + 1e-6, (episode, inferred.round(2), true.round(2))
 
 
 @pytest.mark.parametrize("policy_type", ["mila", "mila_noweight"])
@@ -111,12 +128,14 @@ def test_noweight_is_the_identity_covariance_loss(policy_datasets, frame_cache_d
     with_sigma = plan_loss(weighted.repertoire, plan, demo, identity_covariance=weighted.config.identity_covariance,
                            scale=weighted.config.effective_loss_scale)
     assert not torch.allclose(got, with_sigma)
-    # demo_loss is that plus the same duration terms for both (MilaConfig.duration_loss_weight and
-    # duration_prior_weight).
+    # demo_loss is that plus the same duration terms for both (MilaConfig.duration_loss_weight,
+    # duration_prior_weight, segment_duration_weight; NoWeight's segmentation is by the identity too).
     total, _ = demo_loss(noweight.net, dict(noweight.net.named_parameters()), noweight.repertoire, demo,
                          noweight.config, use_goal_image=True)
-    durations = (noweight.config.duration_loss_weight * duration_loss(plan, demo, 0.1)
-                 + noweight.config.duration_prior_weight * duration_prior_loss(plan, noweight.repertoire))
+    config = noweight.config
+    durations = (config.duration_loss_weight * duration_loss(plan, demo, 0.1)
+                 + config.duration_prior_weight * duration_prior_loss(plan, noweight.repertoire)
+                 + config.segment_duration_weight * segment_duration_loss(plan, demo, config.segment_duration_log_std))
     torch.testing.assert_close(total, got + durations)
     # And through forward: the same pairs give the identity loss for NoWeight.
     for policy in (noweight, weighted):

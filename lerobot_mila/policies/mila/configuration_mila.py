@@ -109,13 +109,24 @@ class MilaConfig(PreTrainedConfig):
     Eq. 6 can be lowered by moving demo samples into low-precision stretches (the held end of the
     last skill) instead of fitting them; on the tiny test data lerobot-train with 0 shrank every
     duration to its lower bound within 50 steps (3.5 s planned for 10 s demos)."""
-    duration_prior_weight: float = 1.0
+    duration_prior_weight: float = 0.0
     """Weight of a log-normal prior on each tau_c from the skills dataset's durations
-    (meta_learning.duration_prior_loss). Why: while the goals are still wrong, Eq. 6 is far
-    cheaper where Sigma is wide (reach, place) than where it is tight (approach, push at one
-    height), and stretching the wide skills over the whole demo moves the tight ones past its
-    end: one inner step at inner_lr 0.1 on a fresh network did exactly that (taus x 3). 0 turns
-    it off."""
+    (meta_learning.duration_prior_loss). Why it existed: while the goals are still wrong, Eq. 6
+    is far cheaper where Sigma is wide (reach, place) than where it is tight (approach, push at
+    one height), and stretching the wide skills over the whole demo moves the tight ones past
+    its end (one inner step at inner_lr 0.1 on a fresh network multiplied the taus by 3). The
+    segmentation target below does that job per demo; this prior pulls every demo towards the
+    same mean durations, which is what a trained network ended up predicting."""
+    segment_duration_weight: float = 1.0
+    """Weight of the fit of each tau_c to the durations at which the repertoire explains that
+    demo best (meta_learning.segment_duration_loss, primitives.segment_demo, inferred once per
+    episode from its trajectory; no label is read). Why: trained on Eq. 6 alone the network
+    predicted the same durations for every episode (subtask ends 1.8 / 4.0-4.3 / 5.0-5.3 /
+    7.0-7.4 s against the demos' 1.6-2.5 / 4.7-5.7 / 5.8-7.2 / 7.8-10.5 s), so the approach's
+    glance and window fell on the end of the place and its goal was learned 13-25 cm off. 0
+    turns it off (the paper's loss)."""
+    segment_duration_log_std: float = 0.1
+    """The segmentation fit's scale in log-duration: a duration 10% off costs 1."""
     pairing_seed: int = 0
     exclude_episodes: list[int] = field(default_factory=list)
     """Training episodes MiLa ignores (too short, or the only demo of their task). The policy
@@ -182,6 +193,9 @@ class MilaConfig(PreTrainedConfig):
             raise ValueError(f"--policy.image_size={self.image_size} is too small (>= 16)")
         if self.fps <= 0:
             raise ValueError(f"--policy.fps must be > 0, got {self.fps}")
+        if self.segment_duration_weight < 0 or not self.segment_duration_log_std > 0:
+            raise ValueError("--policy.segment_duration_weight must be >= 0 and --policy.segment_duration_log_std > 0, "
+                             f"got {self.segment_duration_weight} and {self.segment_duration_log_std}")
 
     @property
     def skill_specs(self) -> tuple[SkillSpec, ...]:

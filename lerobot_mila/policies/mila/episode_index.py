@@ -5,6 +5,8 @@ demos of one task. When the policy is created for training it gets the dataset's
 this module builds, once, from the dataset's own files:
 - per episode its commanded trajectory (the action's xyz, what Eq. 6 compares against), its
   length, its task and the measured end-effector position at its first frame;
+- where each skill runs in every episode, inferred from its trajectory by the repertoire
+  (`segment`, once the repertoire is fitted);
 - the top-camera frames of every episode, decoded once with LeRobot's decoder, resized to the
   policy's input size and kept as uint8 in a memory-mapped file (a training step then reads the
   3 or 4 frames it needs from memory instead of decoding video).
@@ -27,6 +29,8 @@ import numpy as np
 import pandas as pd
 import torch
 from tqdm import tqdm
+
+from lerobot_mila.primitives import segment_demo
 
 from .encoder import resize_images
 
@@ -81,6 +85,8 @@ class Demo:
     trajectory: torch.Tensor  # (T, 3) commanded end-effector xyz
     start: torch.Tensor  # (3,) measured end-effector xyz at frame 0
     frames: np.ndarray  # (T, 3, S, S) uint8 (a view into the memory-mapped cache)
+    segment_durations: torch.Tensor | None = None
+    """(C,) seconds per skill where the repertoire explains the demo best (`segment`), or None."""
 
     def __len__(self) -> int:
         return self.trajectory.shape[0]
@@ -144,6 +150,24 @@ class EpisodeIndex:
                     f"episodes out with --policy.exclude_episodes={sorted(e[0] for e in single.values())}"
                 )
         self.frames = self._frame_cache(meta, offset)
+        self.segment_durations: dict[int, torch.Tensor] = {}
+
+    def segment(self, repertoire, config) -> None:
+        """Infer, once, where each skill runs in every episode (primitives.segment_demo): the
+        durations the high-level policy's are fitted to (meta_learning.segment_duration_loss)."""
+        for episode in tqdm(self.episodes, desc="MiLa: segmenting the demos by the repertoire", unit="episode",
+                            leave=False):
+            try:
+                found = segment_demo(repertoire, self.trajectories[episode].double(),
+                                     duration_factor=config.max_duration_factor,
+                                     identity_covariance=config.identity_covariance,
+                                     log_det=config.covariance_log_det)
+            except ValueError as err:
+                raise MilaDataError(
+                    f"episode {episode} of {self.description}: {err}. Leave it out with "
+                    f"--policy.exclude_episodes=[{episode}] or re-record it"
+                ) from None
+            self.segment_durations[episode] = torch.from_numpy(found.durations(repertoire.dt)).float()
 
     # ------------------------------------------------------------------ frames
 
@@ -199,7 +223,8 @@ class EpisodeIndex:
             raise MilaDataError(f"episode {episode} is not in {self.description} (it has {self.episodes[:10]}...)")
         offset, length = self.offsets[episode], self.lengths[episode]
         return Demo(episode=episode, task=self.tasks[episode], trajectory=self.trajectories[episode],
-                    start=self.starts[episode], frames=self.frames[offset : offset + length])
+                    start=self.starts[episode], frames=self.frames[offset : offset + length],
+                    segment_durations=self.segment_durations.get(episode))
 
     def validation_partner(self, episode: int, rng: np.random.Generator) -> int:
         """Another episode of the same task, uniformly."""

@@ -3,7 +3,8 @@
 Inputs per subtask c: the image at its start o_c, a goal embedding (the encoded goal image o_T
 during the inner MAML step, the learned vector z0 otherwise), the skill index, and the start
 position xi0_c (the measured end-effector position for c = 1, the previous subtask's goal for the
-others, see `meta_learning.plan_demo`). Outputs: the goal g_c and the duration tau_c.
+others, see `meta_learning.plan_demo`). Outputs: the goal g_c and the duration tau_c; a second small
+head gives the duration from the same inputs and the planned displacement g_c - xi0_c.
 
 Why the start is not predicted: the DMP is always run from the robot's measured state at
 execution, and during training continuity (xi0_c = g_{c-1}) is what the concatenated rollout of
@@ -34,23 +35,31 @@ class HighLevelPolicy(nn.Module):
         self.goal_embedding = nn.Linear(embedding_dim, embedding_dim)
         # z0 stands in for the goal image's embedding when no goal image exists (meta-test).
         self.z0 = nn.Parameter(torch.zeros(embedding_dim))
+        inputs = 2 * embedding_dim + n_skills + 3
         self.head = nn.Sequential(
-            nn.Linear(2 * embedding_dim + n_skills + 3, hidden_dim), nn.ReLU(),
+            nn.Linear(inputs, hidden_dim), nn.ReLU(),
             nn.Linear(hidden_dim, hidden_dim), nn.ReLU(),
-            nn.Linear(hidden_dim, 4),
+            nn.Linear(hidden_dim, 3),
+        )
+        # The duration also reads the planned displacement g - xi0: how long a movement takes
+        # grows with how far it goes, which one image shows only indirectly.
+        self.duration_head = nn.Sequential(
+            nn.Linear(inputs + 3, hidden_dim), nn.ReLU(),
+            nn.Linear(hidden_dim, 1),
         )
         self.register_buffer("workspace_low", torch.tensor(workspace_low, dtype=torch.float32), persistent=False)
         self.register_buffer("workspace_high", torch.tensor(workspace_high, dtype=torch.float32), persistent=False)
         self.log_duration_range = math.log(max_duration_factor)
         with torch.no_grad():
             # Start at the centre of the workspace and at the prior duration.
-            self.head[-1].weight.mul_(0.1)
-            self.head[-1].bias.zero_()
+            for last in (self.head[-1], self.duration_head[-1]):
+                last.weight.mul_(0.1)
+                last.bias.zero_()
 
     def inner_parameter_names(self, scope: str) -> list[str]:
         """Parameters a MAML inner step adapts. z0 never: the inner step sees a goal image."""
         names = [n for n, _ in self.named_parameters() if n != "z0"]
-        return names if scope == "all" else [n for n in names if n.startswith("head.")]
+        return names if scope == "all" else [n for n in names if n.startswith(("head.", "duration_head."))]
 
     def forward(self, image: torch.Tensor, skill: int, start: torch.Tensor, duration_prior: torch.Tensor,
                 goal_image: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
@@ -68,7 +77,11 @@ class HighLevelPolicy(nn.Module):
         onehot[:, skill] = 1.0
         span = self.workspace_high - self.workspace_low
         start_normalised = (start - self.workspace_low) / span * 2.0 - 1.0
-        out = self.head(torch.cat([features, goal, onehot, start_normalised], dim=-1))
-        goal_position = self.workspace_low + span * torch.sigmoid(out[:, :3])
-        duration = duration_prior * torch.exp(self.log_duration_range * torch.tanh(out[:, 3]))
+        inputs = torch.cat([features, goal, onehot, start_normalised], dim=-1)
+        unit = torch.sigmoid(self.head(inputs))
+        goal_position = self.workspace_low + span * unit
+        # Detached: fitting a duration must not move the goal.
+        displacement = unit.detach() * 2.0 - 1.0 - start_normalised
+        out = self.duration_head(torch.cat([inputs, displacement], dim=-1))[:, 0]
+        duration = duration_prior * torch.exp(self.log_duration_range * torch.tanh(out))
         return goal_position, duration

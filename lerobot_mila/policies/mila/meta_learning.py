@@ -83,6 +83,16 @@ def duration_prior_loss(plan: Plan, repertoire: SkillRepertoire, min_log_std: fl
     return (((plan.duration.log() - mean.log()) / spread) ** 2).mean()
 
 
+def segment_duration_loss(plan: Plan, demo: Demo, log_std: float) -> torch.Tensor:
+    """Mean over skills of ((log tau_c - log tau*_c) / log_std)^2, tau*_c the durations at which
+    the repertoire explains this demo best (primitives.segment_demo): durations fitted to where
+    the skills run in this very demo, which Eq. 6's boundary gradients alone did not achieve."""
+    if demo.segment_durations is None:
+        raise ValueError(f"episode {demo.episode} has no inferred segmentation: call EpisodeIndex.segment first")
+    target = demo.segment_durations.to(plan.duration.dtype)
+    return (((plan.duration.log() - target.log()) / log_std) ** 2).mean()
+
+
 def demo_loss(net, params, repertoire, demo, config, *, use_goal_image: bool) -> tuple[torch.Tensor, Plan]:
     plan = plan_demo(net, params, repertoire, demo, use_goal_image=use_goal_image)
     loss = plan_loss(repertoire, plan, demo, identity_covariance=config.identity_covariance,
@@ -91,6 +101,9 @@ def demo_loss(net, params, repertoire, demo, config, *, use_goal_image: bool) ->
         loss = loss + config.duration_loss_weight * duration_loss(plan, demo, repertoire.dt)
     if config.duration_prior_weight > 0:
         loss = loss + config.duration_prior_weight * duration_prior_loss(plan, repertoire)
+    if config.segment_duration_weight > 0:
+        loss = loss + config.segment_duration_weight * segment_duration_loss(plan, demo,
+                                                                             config.segment_duration_log_std)
     return loss, plan
 
 

@@ -63,7 +63,7 @@ class MilaPolicy(PreTrainedPolicy):
             # Created for training: fit the repertoire once and index the training episodes.
             fitted = fit_repertoire(config)
             self.repertoire.load_state_dict(fitted.state_dict())
-            self.episodes = EpisodeIndex(dataset_meta, config)
+            self.episodes = self._indexed(EpisodeIndex(dataset_meta, config))
         self._pairing_rng = np.random.default_rng(config.pairing_seed)
         self.executor = SubtaskExecutor(self.repertoire, config.dt, config.settle_s, config.goal_tolerance_m,
                                         config.max_overrun_s, config.resync_m)
@@ -111,7 +111,7 @@ class MilaPolicy(PreTrainedPolicy):
         config = self.config
         episodes = [int(e) for e in batch["episode_index"].reshape(-1).tolist()]
         theta = self._params()
-        outer, inner_before, errors, predicted, lengths = [], [], [], [], []
+        outer, inner_before, errors, predicted, lengths, off_segment = [], [], [], [], [], []
         taus = []
         # Each sampled frame is one meta-example: its episode is the train demo, another demo of
         # the same task the validation demo.
@@ -130,6 +130,8 @@ class MilaPolicy(PreTrainedPolicy):
             predicted.append(float(plan.duration.detach().sum()))
             lengths.append((len(val_demo) - 1) * config.dt)
             taus.append(plan.duration.detach())
+            if val_demo.segment_durations is not None:
+                off_segment.append(float((plan.duration.detach() - val_demo.segment_durations).abs().mean()))
         per_example = torch.stack(outer)
         tau = torch.stack(taus).mean(0)
         # Per skill as well: a skill planned on the wrong stretch of the demo (its window off the
@@ -144,6 +146,9 @@ class MilaPolicy(PreTrainedPolicy):
             "demo_length_s": float(np.mean(lengths)),
             **{f"tau_{name}_s": float(t) for name, t in zip(config.skill_names, tau, strict=True)},
         }
+        if off_segment:
+            # How far the predicted durations are from where the skills run in the demo.
+            metrics["tau_error_s"] = float(np.mean(off_segment))
         if reduction == "none":
             return per_example, metrics
         return per_example.mean(), metrics
@@ -173,7 +178,7 @@ class MilaPolicy(PreTrainedPolicy):
                 # The only place an image is read: one glance per subtask.
                 image = batch[config.image_key]
                 image = image.unsqueeze(0) if image.ndim == 3 else image
-                params = self._params_for_task(str(tasks[row]))
+                params = self.params_for_task(str(tasks[row]))
                 goal, duration = self.glance(image[row : row + 1], skill, positions[row : row + 1], params)
                 self.executor.set_plan(row, skill, positions[row], goal[0], float(duration[0]))
             actions.append(self.executor.act(row, positions[row]))
@@ -187,7 +192,9 @@ class MilaPolicy(PreTrainedPolicy):
 
     # ------------------------------------------------------------------ one-shot adaptation
 
-    def _params_for_task(self, task: str) -> dict[str, Tensor] | None:
+    def params_for_task(self, task: str) -> dict[str, Tensor] | None:
+        """The parameters adapted on `task`'s one-shot demo (adapted once, then cached), or None
+        (the meta-parameters) without an adaptation dataset or a demo of that task."""
         if not self.config.adaptation_repo_id:
             return None
         if task in self._adapted:
@@ -220,8 +227,13 @@ class MilaPolicy(PreTrainedPolicy):
             config = self.config
             meta = open_dataset_meta(config.adaptation_repo_id, config.adaptation_root, what="one-shot dataset",
                                      flag="--policy.adaptation_repo_id", download_videos=True)
-            self._adaptation_index = EpisodeIndex(meta, config, require_pairs=False)
+            self._adaptation_index = self._indexed(EpisodeIndex(meta, config, require_pairs=False))
         return self._adaptation_index
+
+    def _indexed(self, index: EpisodeIndex) -> EpisodeIndex:
+        if self.config.segment_duration_weight > 0:
+            index.segment(self.repertoire, self.config)
+        return index
 
     @property
     def adapted_tasks(self) -> list[str]:
