@@ -58,7 +58,7 @@ def measure_throughput(output: Path, datasets: pipeline.Datasets, args) -> dict:
     probe = output / "throughput_probe"
     started = time.perf_counter()
     pipeline.train(probe / "train", datasets, steps=args.probe_steps, batch_size=args.batch_size,
-                   image_size=args.image_size, log_freq=max(1, args.probe_steps // 10))
+                   image_size=args.image_size, log_freq=max(1, args.probe_steps // 10), extra=args.train_arg)
     wall = time.perf_counter() - started
     rates = pipeline.train_rates((probe / "train.log").read_text(), args.batch_size)
     if rates is None:
@@ -107,7 +107,9 @@ def report(rows: list[dict], bench: dict, train_info: dict, args) -> str:
     lines = [f"# MiLa on issue 5's targets{' (quick mode: NOT the targets run)' if args.quick else ''}", "",
              f"Held-out objects (`--env.object_set=test`), one-shot adapted, {args.episodes} episodes per variant, "
              f"seeds {args.seed}..{args.seed + args.episodes - 1}; success from `lerobot-eval`, misplacement from the "
-             "same seeds replayed in-process.", "", pipeline.markdown_table(rows), "", "## Targets", ""]
+             "same seeds replayed in-process."
+             + (f" Trained with `{' '.join(args.train_arg)}`." if args.train_arg else ""),
+             "", pipeline.markdown_table(rows), "", "## Targets", ""]
     for row in rows:
         target = TARGETS.get(row["variant"])
         if target is not None:
@@ -152,6 +154,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--skills-episodes", type=int, default=6)
     parser.add_argument("--image-size", type=int, default=64)
     parser.add_argument("--batch-size", type=int, default=8)
+    parser.add_argument("--train-arg", action="append", default=[],
+                        help="an extra lerobot-train argument, repeatable: --train-arg=--policy.adapt_scope=head")
     parser.add_argument("--probe-steps", type=int, default=None, help="throughput measurement steps (default 30)")
     parser.add_argument("--episode-length", type=int, default=300)
     parser.add_argument("--seed", type=int, default=1000)
@@ -181,7 +185,7 @@ def main(argv: list[str] | None = None) -> int:
 
     clock.stage(f"3/5 lerobot-train ({steps} steps)")
     checkpoint = pipeline.train(output / "train", datasets, steps=steps, batch_size=args.batch_size,
-                                image_size=args.image_size)
+                                image_size=args.image_size, extra=args.train_arg)
     train_info = json.loads((output / "train" / "pipeline_timing.json").read_text())
     bench = pipeline.train_rates((output / "train.log").read_text(), args.batch_size) if (output / "train.log").is_file() \
         else None

@@ -6,7 +6,7 @@ from .covariance import SkillCovariance
 from .dmp import DMP, DMPBasis, DMPConfig, cubic_lookup, hermite_coefficients
 from .fitting import FIT_METHODS, FitReport, evaluate_fit, fit_dmp
 from .loss import covariance_weighted_loss, skill_windows
-from .segmentation import Segmentation, segment_demo
+from .segmentation import Segmentation, Segmenter, segment_demo
 from .repertoire import (
     DEFAULT_SKILL_SPECS,
     ConcatenatedRollout,
@@ -26,6 +26,7 @@ __all__ = [
     "SkillCovariance",
     "SkillRepertoire",
     "Segmentation",
+    "Segmenter",
     "SkillSpec",
     "covariance_weighted_loss",
     "evaluate_fit",

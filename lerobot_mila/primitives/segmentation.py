@@ -24,7 +24,9 @@ the two episodes where the demonstrator ran a skill twice (a re-grasp), which no
 skills describes. The demo's gripper command would add nothing there: the shapes alone agree.
 
 The result depends only on the demo and the fitted repertoire, so it is computed once per
-episode, before training.
+episode, before training. What depends on the repertoire alone (each skill's normalised profile
+and its weighting for every candidate length) is tabulated once in a `Segmenter`; a demo then
+costs a few NumPy products per candidate length.
 """
 
 from __future__ import annotations
@@ -56,105 +58,125 @@ class Segmentation:
         return np.diff(np.asarray(self.boundaries, dtype=np.float64)) * dt
 
 
-def _length_range(repertoire: SkillRepertoire, skill: int, factor: float, n_frames: int) -> tuple[int, int]:
-    mean = float(repertoire.duration_mean[skill]) / repertoire.dt
-    return max(2, int(math.floor(mean / factor))), max(2, min(n_frames - 1, int(math.ceil(mean * factor))))
+class Segmenter:
+    """The repertoire's profiles and weights for every candidate duration, for segmenting many demos.
 
+    A DMP rollout is g + (xi0 - g) P_c(t / tau) (DMP.rollout), so for a duration of L frames
+    the profile P_c (L, D) and the precision Sigma_c(z)^-1 at z = j / L are the same for every
+    demo and every start; only xi0 and g change.
+    """
 
-@torch.no_grad()
-def segment_costs(repertoire: SkillRepertoire, demo: torch.Tensor, skill: int, lengths: range, *,
-                  identity_covariance: bool = False, log_det: bool = True,
-                  precision_grid: int = 201) -> torch.Tensor:
-    """cost[s, L] (T, max(lengths) + 1) of skill `skill` explaining demo[s : s + L] with its DMP
-    from demo[s] to demo[s + L] over L dt (inf where s + L is past the demo or L not in lengths)."""
-    n_frames, dim = demo.shape
-    dt = repertoire.dt
-    costs = torch.full((n_frames, lengths.stop), math.inf, dtype=torch.float64)
-    table = None if identity_covariance else repertoire.covariance.precision_table(precision_grid, dtype=torch.float64)
-    gamma = float(repertoire.loss_weight[skill])
-    n_skills = repertoire.n_skills
-    for length in lengths:
-        n_starts = n_frames - length
-        if n_starts <= 0:
-            break
-        start, goal = demo[:n_starts], demo[length : length + n_starts]  # (S, D)
-        local = torch.arange(length, dtype=torch.float64) * dt
-        # The repertoire rolls out every skill at once; only this skill's row is used.
-        xi0 = start[:, None, :].expand(-1, n_skills, -1)
-        g = goal[:, None, :].expand(-1, n_skills, -1)
-        tau = torch.full((n_starts, n_skills), length * dt, dtype=torch.float64)
-        rollout = repertoire.rollout(xi0, g, tau, local)[:, skill]  # (S, L, D)
-        window = demo.unfold(0, length, 1)[:n_starts].transpose(1, 2)  # (S, L, D)
-        residual = window - rollout
-        if table is None:
+    def __init__(self, repertoire: SkillRepertoire, *, duration_factor: float = 3.0, identity_covariance: bool = False,
+                 log_det: bool = True, max_frames: int = 1000, precision_grid: int = 201):
+        if not duration_factor >= 1.0:
+            raise ValueError(f"duration_factor must be >= 1, got {duration_factor}")
+        self.n_skills, self.dim, self.dt = repertoire.n_skills, repertoire.dim, repertoire.dt
+        self.duration_factor = float(duration_factor)
+        self.gamma = repertoire.loss_weight.double().numpy()
+        table = None if identity_covariance else repertoire.covariance.precision_table(precision_grid, dtype=torch.float64)
+        floor = float(repertoire.covariance.eig_floor)
+        self.lengths: list[range] = []
+        # tables[c][L] = (profile (L, D), precision (L, D, D) or None, offset (L,)): the cost of a
+        # sample is r^T precision r + offset.
+        self.tables: list[dict[int, tuple[np.ndarray, np.ndarray | None, np.ndarray]]] = []
+        with torch.no_grad():
+            for c in range(self.n_skills):
+                mean = float(repertoire.duration_mean[c]) / self.dt
+                low = max(2, int(math.floor(mean / duration_factor)))
+                high = max(low, min(max_frames, int(math.ceil(mean * duration_factor))))
+                self.lengths.append(range(low, high + 1))
+                tables = {}
+                for length in self.lengths[c]:
+                    local = torch.arange(length, dtype=torch.float64) * self.dt
+                    # xi0 = 1, g = 0: the rollout is the profile itself.
+                    profile = repertoire.dmp.rollout(torch.ones(self.dim, dtype=torch.float64),
+                                                     torch.zeros(self.dim, dtype=torch.float64),
+                                                     torch.tensor(length * self.dt, dtype=torch.float64), local,
+                                                     skill=c).numpy()
+                    if table is None:
+                        tables[length] = (profile, None, np.zeros(length))
+                        continue
+                    z = (local / (length * self.dt)).expand(self.n_skills, -1)
+                    precision = repertoire.covariance.interpolate_table(table, z)[c]
+                    offset = (-torch.logdet(precision) - self.dim * math.log(floor)) if log_det else torch.zeros(length)
+                    tables[length] = (profile, precision.numpy(), offset.numpy())
+                self.tables.append(tables)
+            self.hold_precision = None if table is None else repertoire.covariance.interpolate_table(
+                table, torch.ones(self.n_skills, 1, dtype=torch.float64))[-1, 0].numpy()
+            self.hold_offset = 0.0 if table is None or not log_det else float(
+                -np.linalg.slogdet(self.hold_precision)[1] - self.dim * math.log(floor))
+
+    def costs(self, demo: np.ndarray, skill: int) -> np.ndarray:
+        """cost[s, L] (T, max length + 1) of skill `skill` explaining demo[s : s + L] with its DMP
+        from demo[s] to demo[s + L] over L dt; inf where that is not a candidate."""
+        n_frames = demo.shape[0]
+        lengths = self.lengths[skill]
+        costs = np.full((n_frames, lengths.stop), np.inf)
+        for length in lengths:
+            n_starts = n_frames - length
+            if n_starts <= 0:
+                break
+            profile, precision, offset = self.tables[skill][length]
+            start, goal = demo[:n_starts, None, :], demo[length : length + n_starts, None, :]
+            windows = np.lib.stride_tricks.sliding_window_view(demo, length, axis=0)[:n_starts]  # (S, D, L)
+            residual = windows.transpose(0, 2, 1) - (goal + (start - goal) * profile)  # (S, L, D)
+            if precision is None:
+                weighted = (residual ** 2).sum(-1)
+            else:
+                weighted = np.einsum("sld,ldf,slf->sl", residual, precision, residual) + offset
+            costs[:n_starts, length] = self.gamma[skill] * weighted.sum(-1)
+        return costs
+
+    def hold_costs(self, demo: np.ndarray) -> np.ndarray:
+        """hold[e]: cost of demo[e + 1 :] against demo[e], weighted as the last skill's end (z = 1)."""
+        residual = demo[None, :, :] - demo[:, None, :]  # [e, j] = demo[j] - demo[e]
+        if self.hold_precision is None:
             weighted = (residual ** 2).sum(-1)
         else:
-            z = (local / (length * dt)).expand(n_skills, -1)
-            precision = repertoire.covariance.interpolate_table(table, z)[skill]  # (L, D, D)
-            weighted = torch.einsum("sld,ldf,slf->sl", residual, precision, residual)
-            if log_det:
-                weighted = weighted - torch.logdet(precision) - dim * math.log(float(repertoire.covariance.eig_floor))
-        costs[:n_starts, length] = gamma * weighted.sum(-1)
-    return costs
+            weighted = np.einsum("ejd,df,ejf->ej", residual, self.hold_precision, residual) + self.hold_offset
+        after = np.arange(len(demo))[None, :] > np.arange(len(demo))[:, None]
+        return (weighted * after).sum(-1) * self.gamma[-1]
+
+    def __call__(self, demo) -> Segmentation:
+        """The boundaries of every skill in `demo` (T, D) (see the module docstring). Raises
+        ValueError when no segmentation within the duration limits exists."""
+        demo = np.asarray(demo, dtype=np.float64)
+        if demo.ndim != 2 or demo.shape[1] != self.dim:
+            raise ValueError(f"demo must have shape (T, {self.dim}), got {tuple(demo.shape)}")
+        n_frames, n_skills = demo.shape[0], self.n_skills
+        # best[c][e]: least cost of skills 0..c with skill c ending at frame e; parent: its start.
+        best = np.full((n_skills, n_frames), np.inf)
+        parent = np.zeros((n_skills, n_frames), dtype=np.int64)
+        previous = np.full(n_frames, np.inf)
+        previous[0] = 0.0  # the first skill starts at frame 0
+        for c in range(n_skills):
+            costs = self.costs(demo, c)
+            for length in self.lengths[c]:
+                starts = np.arange(0, n_frames - length)
+                if starts.size == 0:
+                    break
+                ends = starts + length
+                total = previous[starts] + costs[starts, length]
+                better = total < best[c, ends]
+                best[c, ends[better]] = total[better]
+                parent[c, ends[better]] = starts[better]
+            previous = best[c]
+        # After the last skill's end the demo is compared with its goal (the DMP holds there).
+        final = best[-1] + self.hold_costs(demo)
+        end = int(np.argmin(final))
+        if not np.isfinite(final[end]):
+            raise ValueError(
+                f"no segmentation of a {n_frames}-frame demo into {n_skills} skills within durations "
+                f"{self.duration_factor}x of the skills' demos: the demo is too short or too long for them"
+            )
+        boundaries = [end]
+        for c in range(n_skills - 1, -1, -1):
+            boundaries.append(int(parent[c, boundaries[-1]]))
+        return Segmentation(starts=tuple(reversed(boundaries[1:])), end=end, cost=float(final[end]))
 
 
-@torch.no_grad()
 def segment_demo(repertoire: SkillRepertoire, demo, *, duration_factor: float = 3.0,
                  identity_covariance: bool = False, log_det: bool = True) -> Segmentation:
-    """The boundaries of every skill in `demo` (T, D) (see the module docstring). Raises
-    ValueError when no segmentation within the duration limits exists."""
-    demo = torch.as_tensor(np.asarray(demo), dtype=torch.float64)
-    n_frames, n_skills = demo.shape[0], repertoire.n_skills
-    if demo.ndim != 2 or demo.shape[1] != repertoire.dim:
-        raise ValueError(f"demo must have shape (T, {repertoire.dim}), got {tuple(demo.shape)}")
-    # best[c][e]: least cost of skills 0..c with skill c ending at frame e; parent: its start.
-    best = np.full((n_skills, n_frames), np.inf)
-    parent = np.zeros((n_skills, n_frames), dtype=np.int64)
-    previous = np.full(n_frames, np.inf)
-    previous[0] = 0.0  # the first skill starts at frame 0
-    for c in range(n_skills):
-        low, high = _length_range(repertoire, c, duration_factor, n_frames)
-        costs = segment_costs(repertoire, demo, c, range(low, high + 1), identity_covariance=identity_covariance,
-                              log_det=log_det).numpy()
-        for length in range(low, high + 1):
-            starts = np.arange(0, n_frames - length)
-            ends = starts + length
-            total = previous[starts] + costs[starts, length]
-            better = total < best[c, ends]
-            best[c, ends[better]] = total[better]
-            parent[c, ends[better]] = starts[better]
-        previous = best[c]
-
-    # After the last skill's end the demo is compared with its goal (the DMP holds there).
-    hold = _hold_costs(repertoire, demo, identity_covariance, log_det)
-    final = best[-1] + hold
-    end = int(np.argmin(final))
-    if not np.isfinite(final[end]):
-        raise ValueError(
-            f"no segmentation of a {n_frames}-frame demo into {n_skills} skills within durations "
-            f"{duration_factor}x of the skills' demos: the demo is too short or too long for them"
-        )
-    boundaries = [end]
-    for c in range(n_skills - 1, -1, -1):
-        boundaries.append(int(parent[c, boundaries[-1]]))
-    starts = tuple(reversed(boundaries[1:]))
-    return Segmentation(starts=starts, end=end, cost=float(final[end]))
-
-
-def _hold_costs(repertoire, demo, identity_covariance, log_det) -> np.ndarray:
-    """hold[e]: cost of demo[e + 1 :] against demo[e], weighted as the last skill's end (z = 1)."""
-    n_frames, dim = demo.shape
-    last = repertoire.n_skills - 1
-    residual = demo[None, :, :] - demo[:, None, :]  # [e, j] = demo[j] - demo[e]
-    if identity_covariance:
-        weighted = (residual ** 2).sum(-1)
-    else:
-        z = torch.ones(repertoire.n_skills, 1, dtype=torch.float64)
-        table = repertoire.covariance.precision_table(201, dtype=torch.float64)
-        precision = repertoire.covariance.interpolate_table(table, z)[last, 0]
-        weighted = torch.einsum("ejd,df,ejf->ej", residual, precision, residual)
-        if log_det:
-            weighted = weighted - torch.logdet(precision) - dim * math.log(float(repertoire.covariance.eig_floor))
-    after = torch.arange(n_frames)[None, :] > torch.arange(n_frames)[:, None]
-    hold = (weighted * after).sum(-1) * float(repertoire.loss_weight[last])
-    return hold.numpy()
+    """One demo (T, D); for many, build one `Segmenter` and call it on each."""
+    return Segmenter(repertoire, duration_factor=duration_factor, identity_covariance=identity_covariance,
+                     log_det=log_det, max_frames=len(demo))(demo)

@@ -74,6 +74,19 @@ def test_episode_too_short_for_the_subtasks(policy_datasets, frame_cache_dir, tm
         assert word in message, message
 
 
+def test_episode_the_skills_cannot_explain(policy_datasets, frame_cache_dir, tmp_path):
+    # 20 frames pass the per-subtask minimum (4 x 3) but are far shorter than the four skills'
+    # demos allow (each at least a third of its mean duration): no segmentation exists.
+    a, b = policy_datasets.train_records[:2]
+    root = tmp_path / "train"
+    write_dataset(root, TRAIN_REPO, [Segment(a, a.task), Segment(b, b.task, 0, 20)])
+    with pytest.raises(MilaDataError) as err:
+        make_training_policy(policy_datasets, frame_cache_dir, train_root=root)
+    message = str(err.value)
+    for word in ["episode 1", TRAIN_REPO, "20-frame demo", "too short", "--policy.exclude_episodes=[1]"]:
+        assert word in message, message
+
+
 def test_task_with_a_single_demo(policy_datasets, frame_cache_dir, tmp_path):
     records = policy_datasets.train_records[:3]  # two demos of one object, one of another
     root = tmp_path / "train"

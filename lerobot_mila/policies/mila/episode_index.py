@@ -30,7 +30,7 @@ import pandas as pd
 import torch
 from tqdm import tqdm
 
-from lerobot_mila.primitives import segment_demo
+from lerobot_mila.primitives import Segmenter
 
 from .encoder import resize_images
 
@@ -153,15 +153,15 @@ class EpisodeIndex:
         self.segment_durations: dict[int, torch.Tensor] = {}
 
     def segment(self, repertoire, config) -> None:
-        """Infer, once, where each skill runs in every episode (primitives.segment_demo): the
-        durations the high-level policy's are fitted to (meta_learning.segment_duration_loss)."""
+        """Infer, once, where each skill runs in every episode (primitives.Segmenter): the
+        durations that the high-level policy's predictions are fitted to (meta_learning.segment_duration_loss)."""
+        segmenter = Segmenter(repertoire, duration_factor=config.max_duration_factor,
+                              identity_covariance=config.identity_covariance, log_det=config.covariance_log_det,
+                              max_frames=max(self.lengths.values()))
         for episode in tqdm(self.episodes, desc="MiLa: segmenting the demos by the repertoire", unit="episode",
                             leave=False):
             try:
-                found = segment_demo(repertoire, self.trajectories[episode].double(),
-                                     duration_factor=config.max_duration_factor,
-                                     identity_covariance=config.identity_covariance,
-                                     log_det=config.covariance_log_det)
+                found = segmenter(self.trajectories[episode].double().numpy())
             except ValueError as err:
                 raise MilaDataError(
                     f"episode {episode} of {self.description}: {err}. Leave it out with "
