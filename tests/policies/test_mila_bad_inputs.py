@@ -63,27 +63,20 @@ def test_no_skills_dataset_given(policy_datasets, frame_cache_dir):
         make_training_policy(policy_datasets, frame_cache_dir, skills_repo_id=None)
 
 
-def test_episode_too_short_for_the_subtasks(policy_datasets, frame_cache_dir, tmp_path):
-    a, b = policy_datasets.train_records[:2]
-    root = tmp_path / "train"
-    write_dataset(root, TRAIN_REPO, [Segment(a, a.task), Segment(b, b.task, 0, 5)])
-    with pytest.raises(MilaDataError) as err:
-        make_training_policy(policy_datasets, frame_cache_dir, train_root=root)
-    message = str(err.value)
-    for word in ["episode 1", TRAIN_REPO, "5 frames", "4 subtasks", "--policy.exclude_episodes=[1]"]:
-        assert word in message, message
-
-
-def test_episode_the_skills_cannot_explain(policy_datasets, frame_cache_dir, tmp_path):
+@pytest.mark.parametrize("frames,words", [
+    (5, ["5 frames", "4 subtasks"]),
     # 20 frames pass the per-subtask minimum (4 x 3) but are far shorter than the four skills'
     # demos allow (each at least a third of its mean duration): no segmentation exists.
+    (20, ["20-frame demo", "too short"]),
+])
+def test_episode_too_short_for_the_subtasks(policy_datasets, frame_cache_dir, tmp_path, frames, words):
     a, b = policy_datasets.train_records[:2]
     root = tmp_path / "train"
-    write_dataset(root, TRAIN_REPO, [Segment(a, a.task), Segment(b, b.task, 0, 20)])
+    write_dataset(root, TRAIN_REPO, [Segment(a, a.task), Segment(b, b.task, 0, frames)])
     with pytest.raises(MilaDataError) as err:
         make_training_policy(policy_datasets, frame_cache_dir, train_root=root)
     message = str(err.value)
-    for word in ["episode 1", TRAIN_REPO, "20-frame demo", "too short", "--policy.exclude_episodes=[1]"]:
+    for word in ["episode 1", TRAIN_REPO, *words, "--policy.exclude_episodes=[1]"]:
         assert word in message, message
 
 

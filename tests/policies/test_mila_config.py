@@ -24,6 +24,9 @@ def test_default_skills_are_the_demonstrators_primitives_in_order():
     (dict(encoder="resnet"), "--policy.encoder"),
     (dict(covariance_of="velocity"), "--policy.covariance_of"),
     (dict(skill_names=["reach", "place", "push"]), "--policy.skill_gripper_during"),
+    (dict(eq6_timing="learned"), "--policy.eq6_timing"),
+    (dict(segment_duration_weight=0.0), "--policy.segment_duration_weight"),  # segmented timing needs it
+    (dict(segment_duration_log_std=0.0), "--policy.segment_duration_log_std"),
 ])
 def test_bad_values_name_their_flag(values, flag):
     with pytest.raises(ValueError, match=flag):

@@ -32,7 +32,7 @@ def test_meta_loss_falls_within_a_few_dozen_steps(policy_datasets, frame_cache_d
     optimizer = torch.optim.Adam(policy.get_optim_params(), lr=1e-2)
     episodes = policy.episodes.episodes
     rng = np.random.default_rng(0)
-    losses, tau_errors = [], []
+    losses = []
     for _ in range(60):
         batch = frame_batch(policy, rng.choice(episodes, size=2).tolist())
         loss, metrics = policy.forward(batch)
@@ -42,18 +42,39 @@ def test_meta_loss_falls_within_a_few_dozen_steps(policy_datasets, frame_cache_d
         losses.append(float(loss.detach()))
         if len(losses) == 1:
             first_goal_error = metrics["goal_error_m"]
-        tau_errors.append(metrics["tau_error_s"])
     first, last = np.mean(losses[:5]), np.mean(losses[-5:])
     assert last < 0.6 * first, f"meta-loss went {first:.4f} -> {last:.4f}"
     assert metrics["goal_error_m"] < 0.8 * first_goal_error, (first_goal_error, metrics["goal_error_m"])
-    # The durations learn where each skill runs in each demo (the segmentation target).
-    first, last = np.mean(tau_errors[:5]), np.mean(tau_errors[-5:])
-    assert last < 0.5 * first, f"duration error went {first:.3f} -> {last:.3f} s"
     for key in ("outer_loss", "inner_loss", "goal_error_m", "duration_pred_s", "demo_length_s", "tau_reach_s",
-                "goal_error_push_m"):
+                "goal_error_push_m", "tau_error_s"):
         assert np.isfinite(metrics[key])
     per_skill = [metrics[f"goal_error_{name}_m"] for name in policy.config.skill_names]
     assert metrics["goal_error_m"] == pytest.approx(np.mean(per_skill))
+
+
+def test_the_durations_are_fitted_to_the_demos_segmentation(training_policy):
+    # With Eq. 6 played on the inferred segmentation (the default eq6_timing), the predicted
+    # durations learn from the segmentation term alone: trained on it, the network must move
+    # them onto each demo's own, not only onto the mean (which the prior start already is).
+    policy, config = training_policy, training_policy.config
+    params = dict(policy.net.named_parameters())
+    optimizer = torch.optim.Adam(policy.net.parameters(), lr=1e-2)
+    demos = [policy.episodes.demo(e) for e in policy.episodes.episodes]
+
+    def error() -> float:
+        with torch.no_grad():
+            plans = [plan_demo(policy.net, params, policy.repertoire, d, use_goal_image=False) for d in demos]
+        return float(np.mean([(p.duration - d.segment_durations).abs().mean() for p, d in zip(plans, demos)]))
+
+    before = error()
+    for _ in range(40):
+        loss = sum(segment_duration_loss(plan_demo(policy.net, params, policy.repertoire, d, use_goal_image=False), d,
+                                         config.segment_duration_log_std) for d in demos)
+        optimizer.zero_grad()
+        loss.backward()
+        optimizer.step()
+    after = error()
+    assert after < 0.5 * before, f"duration error went {before:.3f} -> {after:.3f} s"
 
 
 def test_the_demos_are_segmented_where_the_demonstrator_switched_primitives(training_policy, policy_datasets):
@@ -119,14 +140,16 @@ def test_noweight_is_the_identity_covariance_loss(policy_datasets, frame_cache_d
     demo = noweight.episodes.demo(0)
     plan = plan_demo(noweight.net, dict(noweight.net.named_parameters()), noweight.repertoire, demo,
                      use_goal_image=True)
-    expected = covariance_weighted_loss(noweight.repertoire, plan.start[None], plan.goal[None], plan.duration[None],
-                                        demo.trajectory[None], identity_covariance=True)
+    # Eq. 6 is played on the demo's inferred segmentation (eq6_timing="segmented", the default).
+    assert noweight.config.eq6_timing == "segmented"
+    expected = covariance_weighted_loss(noweight.repertoire, plan.start[None], plan.goal[None],
+                                        demo.segment_durations[None], demo.trajectory[None], identity_covariance=True)
     got = plan_loss(noweight.repertoire, plan, demo, identity_covariance=noweight.config.identity_covariance,
-                    scale=noweight.config.effective_loss_scale)
+                    scale=noweight.config.effective_loss_scale, timing=noweight.config.eq6_timing)
     torch.testing.assert_close(got, expected * noweight.config.effective_loss_scale)
     # The flag is what differs: the same network and plan under MiLa's covariance give another loss.
     with_sigma = plan_loss(weighted.repertoire, plan, demo, identity_covariance=weighted.config.identity_covariance,
-                           scale=weighted.config.effective_loss_scale)
+                           scale=weighted.config.effective_loss_scale, timing=weighted.config.eq6_timing)
     assert not torch.allclose(got, with_sigma)
     # demo_loss is that plus the same duration terms for both (MilaConfig.duration_loss_weight,
     # duration_prior_weight, segment_duration_weight; NoWeight's segmentation is by the identity too).

@@ -64,7 +64,12 @@ class MilaConfig(PreTrainedConfig):
     along y. [] fits every axis on its own."""
     dmp_n_basis: int = 10
     covariance_components: int = 8
-    covariance_eig_floor: float = 1e-6
+    covariance_eig_floor: float = 1e-4
+    """Smallest eigenvalue of Sigma_c(t) (m^2): 1e-4 is a 1 cm tolerance. Why not 1e-6 (1 mm):
+    the reach's end, where the hand holds still while the gripper closes, sits at the floor in
+    every demo, so at 1 mm a reach goal error outweighed the same error of the approach 25-fold;
+    trained on the recipe's data for 800 steps the approach goal stayed 15.7 cm off and the reach
+    13.7 cm, against 4.5 and 2.6 cm at 1 cm (tools in the closing note of issue 5)."""
     covariance_of: str = "residual"
     """Sigma_c(t) of what the skill's DMP does not explain in each demo ("residual"), or of the
     demos' positions ("position"); SkillRepertoire.from_demos says why residual."""
@@ -96,13 +101,16 @@ class MilaConfig(PreTrainedConfig):
     first_order: bool = False
     """First-order MAML: cheaper, but the goal-image embedding (used only by the inner step)
     then gets no outer gradient and stays at its initialisation."""
-    adapt_scope: str = "all"
-    """Parameters the inner step adapts: "all" (encoder, goal embedding, head) or "head"."""
+    adapt_scope: str = "head"
+    """Parameters the inner step adapts: "head" (the goal and duration heads) or "all" (encoder
+    and goal embedding too). Why head: a second-order step at batch 8 took 0.47 s against 0.96 s
+    for "all" on the recipe's data, so twice the steps fit the 60 minutes, and the encoder is
+    still meta-trained by the outer loss."""
     loss_scale: float | None = None
     """Eq. 6 is multiplied by this, so the inner step's size means the same with and without
-    Sigma: default 1e-3 with the covariance (Mahalanobis terms of ~1e3 where the demos agree to
-    ~1 mm) and 10 with the identity (squared metres, ~1e-2). It changes no optimum of Eq. 6
-    itself, only its balance against the duration term below."""
+    Sigma: default 0.1 with the covariance (Mahalanobis terms of ~1e2 where the demos agree to
+    the 1 cm floor) and 10 with the identity (squared metres, ~1e-2). It changes no optimum of
+    Eq. 6 itself, only its balance against the duration terms below."""
     duration_loss_weight: float = 1.0
     """Weight of ((sum_c tau_c - T) / T)^2 (T the demo's length, no segmentation needed) added to
     the scaled Eq. 6; 0 gives the paper's Eq. 6 alone. Why: Sigma_c is evaluated at t / tau_c, so
@@ -125,6 +133,10 @@ class MilaConfig(PreTrainedConfig):
     7.0-7.4 s against the demos' 1.6-2.5 / 4.7-5.7 / 5.8-7.2 / 7.8-10.5 s), so the approach's
     glance and window fell on the end of the place and its goal was learned 13-25 cm off. 0
     turns it off (the paper's loss)."""
+    eq6_timing: str = "segmented"
+    """Which durations place the rollouts of Eq. 6 on the demo: "predicted" (the paper) or
+    "segmented" (the demo's inferred ones, so each goal is compared with its own skill's stretch
+    whatever the predicted durations; these are then fitted by the segmentation term alone)."""
     segment_duration_log_std: float = 0.1
     """The segmentation fit's scale in log-duration: a duration 10% off costs 1."""
     pairing_seed: int = 0
@@ -193,6 +205,10 @@ class MilaConfig(PreTrainedConfig):
             raise ValueError(f"--policy.image_size={self.image_size} is too small (>= 16)")
         if self.fps <= 0:
             raise ValueError(f"--policy.fps must be > 0, got {self.fps}")
+        if self.eq6_timing not in ("predicted", "segmented"):
+            raise ValueError(f"--policy.eq6_timing={self.eq6_timing!r}: choose predicted or segmented")
+        if self.eq6_timing == "segmented" and self.segment_duration_weight <= 0:
+            raise ValueError("--policy.eq6_timing=segmented needs the segmentation: --policy.segment_duration_weight > 0")
         if self.segment_duration_weight < 0 or not self.segment_duration_log_std > 0:
             raise ValueError("--policy.segment_duration_weight must be >= 0 and --policy.segment_duration_log_std > 0, "
                              f"got {self.segment_duration_weight} and {self.segment_duration_log_std}")
@@ -209,7 +225,7 @@ class MilaConfig(PreTrainedConfig):
     def effective_loss_scale(self) -> float:
         if self.loss_scale is not None:
             return float(self.loss_scale)
-        return 10.0 if self.identity_covariance else 1e-3
+        return 10.0 if self.identity_covariance else 0.1
 
     @property
     def dt(self) -> float:

@@ -36,7 +36,8 @@ def plan_demo(net: HighLevelPolicy, params: Params, repertoire: SkillRepertoire,
               use_goal_image: bool) -> Plan:
     """Subtask c looks at the frame at the predicted end of subtask c-1 (round(t_c / dt)); its
     start is the measured end-effector position (c = 1) or the previous goal. The frame choice is
-    discrete (no gradient); durations get their gradient from Eq. 6 itself."""
+    discrete (no gradient); durations get their gradient from the segmentation term
+    (segment_duration_loss) and, with eq6_timing="predicted", from Eq. 6 itself."""
     dt = repertoire.dt
     goal_image = demo.goal_image() if use_goal_image else None
     start = demo.start.unsqueeze(0)
@@ -58,10 +59,23 @@ def plan_demo(net: HighLevelPolicy, params: Params, repertoire: SkillRepertoire,
 
 
 def plan_loss(repertoire: SkillRepertoire, plan: Plan, demo: Demo, *, identity_covariance: bool,
-              scale: float, log_det: bool = False) -> torch.Tensor:
-    """Eq. 6 (gamma_c from the skill specs) between the concatenated rollouts and the demo."""
+              scale: float, log_det: bool = False, timing: str = "predicted") -> torch.Tensor:
+    """Eq. 6 (gamma_c from the skill specs) between the concatenated rollouts and the demo.
+
+    timing="predicted" (the paper) plays the rollouts with the predicted durations, so a duration
+    decides which stretch of the demo a goal is compared with; "segmented" plays them with the
+    demo's inferred durations (EpisodeIndex.segment), so each goal is compared with its own skill's
+    stretch, and the predicted durations are fitted by segment_duration_loss alone."""
+    if timing == "segmented":
+        if demo.segment_durations is None:
+            raise ValueError(f"episode {demo.episode} has no inferred segmentation: call EpisodeIndex.segment first")
+        duration = demo.segment_durations.to(plan.goal.dtype)
+    elif timing == "predicted":
+        duration = plan.duration
+    else:
+        raise ValueError(f"timing must be 'predicted' or 'segmented', got {timing!r}")
     loss = covariance_weighted_loss(
-        repertoire, plan.start.unsqueeze(0), plan.goal.unsqueeze(0), plan.duration.unsqueeze(0),
+        repertoire, plan.start.unsqueeze(0), plan.goal.unsqueeze(0), duration.unsqueeze(0),
         demo.trajectory.unsqueeze(0).to(plan.goal.dtype), identity_covariance=identity_covariance,
         log_det=log_det and not identity_covariance,
     )
@@ -96,7 +110,7 @@ def segment_duration_loss(plan: Plan, demo: Demo, log_std: float) -> torch.Tenso
 def demo_loss(net, params, repertoire, demo, config, *, use_goal_image: bool) -> tuple[torch.Tensor, Plan]:
     plan = plan_demo(net, params, repertoire, demo, use_goal_image=use_goal_image)
     loss = plan_loss(repertoire, plan, demo, identity_covariance=config.identity_covariance,
-                     scale=config.effective_loss_scale, log_det=config.covariance_log_det)
+                     scale=config.effective_loss_scale, log_det=config.covariance_log_det, timing=config.eq6_timing)
     if config.duration_loss_weight > 0:
         loss = loss + config.duration_loss_weight * duration_loss(plan, demo, repertoire.dt)
     if config.duration_prior_weight > 0:
@@ -127,8 +141,10 @@ def adapt(net: HighLevelPolicy, params: Params, repertoire, demo: Demo, config, 
 
 
 def goal_errors(plan: Plan, demo: Demo, dt: float) -> torch.Tensor:
-    """Per subtask (C,), the distance (m) between its predicted goal and where the demo is at its
-    predicted end: a person can read it without knowing Sigma."""
-    ends = torch.cumsum(plan.duration.detach(), 0)
+    """Per subtask (C,), the distance (m) between its predicted goal and where the demo is at the
+    subtask's end (the inferred one when the demo was segmented, else the predicted one): a
+    person can read it without knowing Sigma."""
+    durations = plan.duration.detach() if demo.segment_durations is None else demo.segment_durations
+    ends = torch.cumsum(durations.to(plan.goal.dtype), 0)
     index = torch.clamp(torch.round(ends / dt).long(), max=len(demo) - 1)
     return (plan.goal.detach() - demo.trajectory[index]).norm(dim=-1)
