@@ -69,7 +69,7 @@ class MilaConfig(PreTrainedConfig):
     the reach's end, where the hand holds still while the gripper closes, sits at the floor in
     every demo, so at 1 mm a reach goal error outweighed the same error of the approach 25-fold;
     trained on the recipe's data for 800 steps the approach goal stayed 15.7 cm off and the reach
-    13.7 cm, against 4.5 and 2.6 cm at 1 cm (tools in the closing note of issue 5)."""
+    13.7 cm, against 4.5 and 2.6 cm at 1 cm (recipes.learning_probe, inner_steps=0)."""
     covariance_of: str = "residual"
     """Sigma_c(t) of what the skill's DMP does not explain in each demo ("residual"), or of the
     demos' positions ("position"); SkillRepertoire.from_demos says why residual."""
