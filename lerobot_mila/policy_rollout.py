@@ -46,6 +46,9 @@ class PolicyEpisode:
     success: bool = False
     misplaced: bool = False
     failure_reason: str | None = None
+    final_stage: int = 0
+    """The env's task stage at the end (envs.task.STAGES: reach, place, push, done): where a
+    failed episode stopped."""
 
     def __len__(self) -> int:
         return len(self.ee_path)
@@ -143,4 +146,4 @@ def run_policy_episode(loaded: LoadedPolicy, env, seed: int, max_steps: int = 30
                          dt=dt, ee_path=np.array(ee), skills=np.array(skills), plans=plans,
                          select_action_s=np.array(seconds), glance=np.array(glances, dtype=bool),
                          success=bool(info.get("is_success")), misplaced=bool(info.get("misplaced")),
-                         failure_reason=info.get("failure_reason"))
+                         failure_reason=info.get("failure_reason"), final_stage=int(info.get("stage", 0)))

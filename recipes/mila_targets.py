@@ -30,6 +30,7 @@ from pathlib import Path
 from tqdm import tqdm
 
 from lerobot_mila import pipeline
+from lerobot_mila.envs.task import STAGES
 
 TARGETS = {"clean": 90.0, "occlusion": 80.0, "perturbation": 85.0}
 MAX_MISPLACED_PC = 5.0
@@ -98,7 +99,8 @@ def in_process_pass(checkpoint: Path, datasets: pipeline.Datasets, variant: str,
     # Steps after the first glance of each episode (the first includes the one-shot adaptation
     # the first time a task is seen) are what the latency is about.
     result = {"seeds": seeds, "success": [e.success for e in episodes], "misplaced": [e.misplaced for e in episodes],
-              "failure_reason": [e.failure_reason for e in episodes], "latency": latency_ms(episodes)}
+              "failure_reason": [e.failure_reason for e in episodes], "final_stage": [e.final_stage for e in episodes],
+              "latency": latency_ms(episodes)}
     path.write_text(json.dumps(result, indent=1))
     return result
 
@@ -134,6 +136,10 @@ def report(rows: list[dict], bench: dict, train_info: dict, args) -> str:
         if lat:
             lines.append(f"- select_action, {row['variant']}: {lat['glance_ms']:.1f} ms at a glance step "
                          f"({lat['glance_steps']} steps), {lat['plain_ms']:.2f} ms at a plain step ({lat['plain_steps']})")
+    for row in rows:
+        if row.get("failures_by_stage"):
+            counts = ", ".join(f"{name} {n}" for name, n in row["failures_by_stage"].items())
+            lines.append(f"- failures of {row['variant']} by the stage they ended in: {counts}")
     for row in rows:
         if row.get("agreement") is not None and row["agreement"] < row["episodes"]:
             lines.append(f"- note: {row['variant']}: in-process success agrees with lerobot-eval on "
@@ -202,6 +208,9 @@ def main(argv: list[str] | None = None) -> int:
         row["latency"] = replay["latency"]
         row["agreement"] = sum(a == b for a, b in zip(summary["per_episode_success"], replay["success"], strict=True))
         row["videos"] = summary["video_paths"][:2]
+        # Where the failed episodes of the replay stopped (an older replay file has no stages).
+        stages = [s for s, ok in zip(replay.get("final_stage", []), replay["success"], strict=False) if not ok]
+        row["failures_by_stage"] = {name: stages.count(i) for i, name in enumerate(STAGES[:-1])} if stages else None
         rows.append(row)
 
     clock.stage("5/5 report")
