@@ -132,7 +132,7 @@ class MilaConfig(PreTrainedConfig):
     predicted the same durations for every episode (subtask ends 1.8 / 4.0-4.3 / 5.0-5.3 /
     7.0-7.4 s against the demos' 1.6-2.5 / 4.7-5.7 / 5.8-7.2 / 7.8-10.5 s), so the approach's
     glance and window fell on the end of the place and its goal was learned 13-25 cm off. 0
-    turns it off (the paper's loss)."""
+    turns it off (with --policy.eq6_timing=predicted: the paper's loss)."""
     eq6_timing: str = "segmented"
     """Which durations place the rollouts of Eq. 6 on the demo: "predicted" (the paper) or
     "segmented" (the demo's inferred ones, so each goal is compared with its own skill's stretch
