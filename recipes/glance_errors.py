@@ -91,13 +91,12 @@ def main(argv: list[str] | None = None) -> int:
     seeds = []
     for seed in tqdm(range(TEST_SEED, TEST_SEED + args.episodes), desc="expert + glances", unit="ep"):
         record = run_expert_episode(env, seed)
-        adapted = policy.params_for_task(record.task)
         meta = glance_errors(policy, record, None)
         if meta is None or not record.success:
             continue
         seeds.append(seed)
         rows["meta-parameters (z0)"].append(meta)
-        rows["one-shot adapted"].append(glance_errors(policy, record, adapted))
+        rows["one-shot adapted"].append(glance_errors(policy, record, policy.params_for_task(record.task)))
     env.close()
     if not seeds:
         raise SystemExit("the expert solved none of the seeds cleanly: nothing to compare with")

@@ -106,26 +106,19 @@ class Segmenter:
             self.hold_offset = 0.0 if table is None or not log_det else float(
                 -np.linalg.slogdet(self.hold_precision)[1] - self.dim * math.log(floor))
 
-    def costs(self, demo: np.ndarray, skill: int) -> np.ndarray:
-        """cost[s, L] (T, max length + 1) of skill `skill` explaining demo[s : s + L] with its DMP
-        from demo[s] to demo[s + L] over L dt; inf where that is not a candidate."""
-        n_frames = demo.shape[0]
-        lengths = self.lengths[skill]
-        costs = np.full((n_frames, lengths.stop), np.inf)
-        for length in lengths:
-            n_starts = n_frames - length
-            if n_starts <= 0:
-                break
-            profile, precision, offset = self.tables[skill][length]
-            start, goal = demo[:n_starts, None, :], demo[length : length + n_starts, None, :]
-            windows = np.lib.stride_tricks.sliding_window_view(demo, length, axis=0)[:n_starts]  # (S, D, L)
-            residual = windows.transpose(0, 2, 1) - (goal + (start - goal) * profile)  # (S, L, D)
-            if precision is None:
-                weighted = (residual ** 2).sum(-1)
-            else:
-                weighted = np.einsum("sld,ldf,slf->sl", residual, precision, residual) + offset
-            costs[:n_starts, length] = self.gamma[skill] * weighted.sum(-1)
-        return costs
+    def stretch_costs(self, demo: np.ndarray, skill: int, length: int) -> np.ndarray:
+        """cost[s] (T - length,) of skill `skill` explaining demo[s : s + length] with its DMP
+        from demo[s] to demo[s + length] over length dt."""
+        n_starts = demo.shape[0] - length
+        profile, precision, offset = self.tables[skill][length]
+        start, goal = demo[:n_starts, None, :], demo[length : length + n_starts, None, :]
+        windows = np.lib.stride_tricks.sliding_window_view(demo, length, axis=0)[:n_starts]  # (S, D, L)
+        residual = windows.transpose(0, 2, 1) - (goal + (start - goal) * profile)  # (S, L, D)
+        if precision is None:
+            weighted = (residual ** 2).sum(-1)
+        else:
+            weighted = np.einsum("sld,ldf,slf->sl", residual, precision, residual) + offset
+        return self.gamma[skill] * weighted.sum(-1)
 
     def hold_costs(self, demo: np.ndarray) -> np.ndarray:
         """hold[e]: cost of demo[e + 1 :] against demo[e], weighted as the last skill's end (z = 1)."""
@@ -150,13 +143,12 @@ class Segmenter:
         previous = np.full(n_frames, np.inf)
         previous[0] = 0.0  # the first skill starts at frame 0
         for c in range(n_skills):
-            costs = self.costs(demo, c)
             for length in self.lengths[c]:
                 starts = np.arange(0, n_frames - length)
                 if starts.size == 0:
                     break
                 ends = starts + length
-                total = previous[starts] + costs[starts, length]
+                total = previous[starts] + self.stretch_costs(demo, c, length)
                 better = total < best[c, ends]
                 best[c, ends[better]] = total[better]
                 parent[c, ends[better]] = starts[better]

@@ -58,6 +58,12 @@ def plan_demo(net: HighLevelPolicy, params: Params, repertoire: SkillRepertoire,
     return Plan(torch.stack(starts), torch.stack(goals), torch.stack(durations), frames)
 
 
+def inferred_durations(demo: Demo) -> torch.Tensor:
+    if demo.segment_durations is None:
+        raise ValueError(f"episode {demo.episode} has no inferred segmentation: call EpisodeIndex.segment first")
+    return demo.segment_durations
+
+
 def plan_loss(repertoire: SkillRepertoire, plan: Plan, demo: Demo, *, identity_covariance: bool,
               scale: float, log_det: bool = False, timing: str = "predicted") -> torch.Tensor:
     """Eq. 6 (gamma_c from the skill specs) between the concatenated rollouts and the demo.
@@ -67,9 +73,7 @@ def plan_loss(repertoire: SkillRepertoire, plan: Plan, demo: Demo, *, identity_c
     demo's inferred durations (EpisodeIndex.segment), so each goal is compared with its own skill's
     stretch, and the predicted durations are fitted by segment_duration_loss alone."""
     if timing == "segmented":
-        if demo.segment_durations is None:
-            raise ValueError(f"episode {demo.episode} has no inferred segmentation: call EpisodeIndex.segment first")
-        duration = demo.segment_durations.to(plan.goal.dtype)
+        duration = inferred_durations(demo).to(plan.goal.dtype)
     elif timing == "predicted":
         duration = plan.duration
     else:
@@ -101,9 +105,7 @@ def segment_duration_loss(plan: Plan, demo: Demo, log_std: float) -> torch.Tenso
     """Mean over skills of ((log tau_c - log tau*_c) / log_std)^2, tau*_c the durations at which
     the repertoire explains this demo best (primitives.segment_demo): durations fitted to where
     the skills run in this very demo, which Eq. 6's boundary gradients alone did not achieve."""
-    if demo.segment_durations is None:
-        raise ValueError(f"episode {demo.episode} has no inferred segmentation: call EpisodeIndex.segment first")
-    target = demo.segment_durations.to(plan.duration.dtype)
+    target = inferred_durations(demo).to(plan.duration.dtype)
     return (((plan.duration.log() - target.log()) / log_std) ** 2).mean()
 
 
