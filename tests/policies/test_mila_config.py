@@ -27,6 +27,7 @@ def test_default_skills_are_the_demonstrators_primitives_in_order():
     (dict(eq6_timing="learned"), "--policy.eq6_timing"),
     (dict(segment_duration_weight=0.0), "--policy.segment_duration_weight"),  # segmented timing needs it
     (dict(segment_duration_log_std=0.0), "--policy.segment_duration_log_std"),
+    (dict(max_segmentation_cost_ratio=0.5), "--policy.max_segmentation_cost_ratio"),
 ])
 def test_bad_values_name_their_flag(values, flag):
     with pytest.raises(ValueError, match=flag):

@@ -88,6 +88,25 @@ def test_the_demos_are_segmented_where_the_demonstrator_switched_primitives(trai
         assert np.abs(inferred - true).max() <= 0.3 + 1e-6, (episode, inferred.round(2), true.round(2))
 
 
+def test_demos_the_repertoire_cannot_explain_are_left_out_of_meta_training(training_policy):
+    index = training_policy.episodes
+    assert not index.unexplained  # the tiny set's demos are clean
+    # One task with all four demos and made-up costs: the rule, not the segmenter (which
+    # test_a_regrasp_costs_far_more_than_the_median_demo covers).
+    task = index.tasks[0]
+    index.by_task = {task: list(index.episodes)}
+    index.tasks = {e: task for e in index.episodes}
+    index._leave_out_unexplained({0: 1.0, 1: 1.2, 2: 40.0, 3: 1.1}, ratio=5.0)
+    assert index.unexplained == {2: 40.0}
+    assert index.episodes == [0, 1, 3] and index.by_task[task] == [0, 1, 3]
+    assert index.stand_in(2, np.random.default_rng(0)) in (0, 1, 3)
+    with pytest.raises(ValueError, match="episode 2 is not in"):
+        index.demo(2)
+    # A task never drops below the 2 demos a MAML pair needs, however costly they are.
+    index._leave_out_unexplained({0: 1.0, 1: 50.0, 3: 60.0}, ratio=5.0)
+    assert index.episodes == [0, 1, 3]
+
+
 @pytest.mark.parametrize("policy_type", ["mila", "mila_noweight"])
 def test_one_inner_step_lowers_the_train_demo_loss(policy_datasets, frame_cache_dir, policy_type):
     policy = make_training_policy(policy_datasets, frame_cache_dir, policy_type)

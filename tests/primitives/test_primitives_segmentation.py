@@ -42,6 +42,21 @@ def test_boundaries_far_from_the_skills_mean_durations_are_found(repertoire):
     assert np.abs(np.asarray(found.boundaries) - np.cumsum([0, *lengths])).max() <= 1, found.boundaries
 
 
+def test_a_regrasp_costs_far_more_than_the_median_demo(repertoire):
+    # What --policy.max_segmentation_cost_ratio (5) leaves out of meta-training: a demo where the
+    # hand reached, backed off and reached again has no one-pass-per-skill segmentation.
+    rng = np.random.default_rng(3)
+    clean = [segment_demo(repertoire, chained_demo(rng, [25, 22, 14, 20])).cost for _ in range(5)]
+    demo = chained_demo(rng, [25, 22, 14, 20])
+    grasp = demo[24]
+    backed_off = grasp + np.array([0.06, -0.05, 0.10])
+    regrasp = np.concatenate([lifted_motion(grasp, backed_off, 12, 0.0), lifted_motion(backed_off, grasp, 15)])
+    regrasped = np.concatenate([demo[:25], regrasp, demo[25:]])
+    cost = segment_demo(repertoire, regrasped).cost
+    assert max(clean) < 2 * np.median(clean), clean
+    assert cost > 5 * np.median(clean), (cost, clean)
+
+
 def test_a_demo_too_short_for_the_skills_is_refused(repertoire):
     demo = chained_demo(np.random.default_rng(0), [3, 3, 2, 2], hold=0)
     with pytest.raises(ValueError, match="too short or too long"):

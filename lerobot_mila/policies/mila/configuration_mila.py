@@ -144,6 +144,13 @@ class MilaConfig(PreTrainedConfig):
     """Training episodes MiLa ignores (too short, or the only demo of their task). The policy
     sees the dataset's metadata, not --dataset.episodes, so excluding is said here; a frame the
     sampler still draws from an excluded episode stands for a random included one."""
+    max_segmentation_cost_ratio: float = 5.0
+    """Meta-training leaves out the demos whose segmentation cost (Eq. 6's weighted cost of
+    their best one-pass-per-skill segmentation) is above this multiple of the dataset's median:
+    demos the repertoire cannot explain, such as a re-grasp, whose inferred goals are wrong.
+    Why 5: on the recipe's 180 meta demos the costs' median is 314, the 169 lowest stay below
+    1000 and the 11 highest (3 to 56 times the median, the longest episodes, re-grasps among
+    them) lie above 1800. A task keeps at least 2 demos. 0 keeps every demo."""
     min_frames_per_subtask: int = 3
     """A training episode needs at least this many frames per subtask."""
 
@@ -209,6 +216,9 @@ class MilaConfig(PreTrainedConfig):
             raise ValueError(f"--policy.eq6_timing={self.eq6_timing!r}: choose predicted or segmented")
         if self.eq6_timing == "segmented" and self.segment_duration_weight <= 0:
             raise ValueError("--policy.eq6_timing=segmented needs the segmentation: --policy.segment_duration_weight > 0")
+        if self.max_segmentation_cost_ratio != 0 and not self.max_segmentation_cost_ratio > 1:
+            raise ValueError("--policy.max_segmentation_cost_ratio must be 0 (keep every demo) or > 1 (a multiple "
+                             f"of the median cost), got {self.max_segmentation_cost_ratio}")
         if self.segment_duration_weight < 0 or not self.segment_duration_log_std > 0:
             raise ValueError("--policy.segment_duration_weight must be >= 0 and --policy.segment_duration_log_std > 0, "
                              f"got {self.segment_duration_weight} and {self.segment_duration_log_std}")

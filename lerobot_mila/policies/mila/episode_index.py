@@ -106,6 +106,7 @@ class EpisodeIndex:
     def __init__(self, meta, config, *, require_pairs: bool = True):
         self.description = describe(meta)
         self.config = config
+        self.require_pairs = require_pairs
         check_feature(meta, config.image_key, "camera", "--policy.image_key")
         check_feature(meta, config.state_key, "robot state", "--policy.state_key")
         check_feature(meta, "action", "action", "the dataset's action feature")
@@ -151,13 +152,18 @@ class EpisodeIndex:
                 )
         self.frames = self._frame_cache(meta, offset)
         self.segment_durations: dict[int, torch.Tensor] = {}
+        self.unexplained: dict[int, float] = {}
+        """Training episodes left out by `segment` (episode -> segmentation cost)."""
 
     def segment(self, repertoire, config) -> None:
         """Infer, once, where each skill runs in every episode (primitives.Segmenter): the
-        durations that the high-level policy's predictions are fitted to (meta_learning.segment_duration_loss)."""
+        durations that the high-level policy's predictions are fitted to (meta_learning.segment_duration_loss).
+        A training index then leaves out the demos the repertoire cannot explain
+        (--policy.max_segmentation_cost_ratio)."""
         segmenter = Segmenter(repertoire, duration_factor=config.max_duration_factor,
                               identity_covariance=config.identity_covariance, log_det=config.covariance_log_det,
                               max_frames=max(self.lengths.values()))
+        costs: dict[int, float] = {}
         for episode in tqdm(self.episodes, desc="MiLa: segmenting the demos by the repertoire", unit="episode",
                             leave=False):
             try:
@@ -168,6 +174,35 @@ class EpisodeIndex:
                     f"--policy.exclude_episodes=[{episode}] or re-record it"
                 ) from None
             self.segment_durations[episode] = torch.from_numpy(found.durations(repertoire.dt)).float()
+            costs[episode] = found.cost
+        if self.require_pairs and config.max_segmentation_cost_ratio > 0:
+            self._leave_out_unexplained(costs, config.max_segmentation_cost_ratio)
+
+    def _leave_out_unexplained(self, costs: dict[int, float], ratio: float) -> None:
+        median = float(np.median(list(costs.values())))
+        if not median > 0:
+            logger.warning("MiLa: the median segmentation cost of %s is %.3g, so no demo is left out as "
+                           "unexplained (--policy.max_segmentation_cost_ratio needs positive costs)",
+                           self.description, median)
+            return
+        limit = ratio * median
+        dropped: list[int] = []
+        for task, episodes in self.by_task.items():
+            # Costliest first, and never below the 2 demos a MAML pair needs.
+            for episode in sorted(episodes, key=costs.__getitem__, reverse=True)[: max(0, len(episodes) - 2)]:
+                if costs[episode] <= limit:
+                    break
+                dropped.append(episode)
+            self.by_task[task] = [e for e in episodes if e not in dropped]
+        for episode in dropped:
+            self.unexplained[episode] = costs[episode]
+            for table in (self.trajectories, self.starts, self.tasks, self.segment_durations):
+                table.pop(episode, None)
+        self.episodes = sorted(self.trajectories)
+        if dropped:
+            logger.info("MiLa: left out %d of %d demos of %s that the repertoire cannot explain (segmentation "
+                        "cost above %.0f, %g x the median %.0f): episodes %s", len(dropped), len(costs),
+                        self.description, limit, ratio, median, sorted(dropped))
 
     # ------------------------------------------------------------------ frames
 
