@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import pytest
+import torch
 
 from lerobot_mila.data.demonstrator import Primitive
 from lerobot_mila.policies.mila.configuration_mila import MilaConfig
@@ -28,7 +29,23 @@ def test_default_skills_are_the_demonstrators_primitives_in_order():
     (dict(segment_duration_weight=0.0), "--policy.segment_duration_weight"),  # segmented timing needs it
     (dict(segment_duration_log_std=0.0), "--policy.segment_duration_log_std"),
     (dict(max_segmentation_cost_ratio=0.5), "--policy.max_segmentation_cost_ratio"),
+    (dict(optimizer_lr_end=1e-2), "--policy.optimizer_lr_end"),
 ])
 def test_bad_values_name_their_flag(values, flag):
     with pytest.raises(ValueError, match=flag):
         MilaConfig(**values)
+
+
+def test_the_learning_rate_falls_to_its_end_value_over_the_run():
+    config = MilaConfig(optimizer_lr=1e-3, optimizer_lr_end=1e-4)
+    parameter = torch.nn.Parameter(torch.zeros(1))
+    optimizer = config.get_optimizer_preset().build([parameter])
+    scheduler = config.get_scheduler_preset().build(optimizer, num_training_steps=200)
+    rates = []
+    for _ in range(201):
+        rates.append(optimizer.param_groups[0]["lr"])
+        optimizer.step()
+        scheduler.step()
+    assert rates[0] == pytest.approx(1e-3) and rates[100] == pytest.approx(5.5e-4) and rates[200] == pytest.approx(1e-4)
+    assert all(a >= b for a, b in zip(rates, rates[1:]))
+    assert MilaConfig(optimizer_lr_end=None).get_scheduler_preset() is None

@@ -11,7 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from lerobot.configs import FeatureType, NormalizationMode, PreTrainedConfig
-from lerobot.optim import AdamConfig
+from lerobot.optim import AdamConfig, CosineDecayWithWarmupSchedulerConfig
 
 from lerobot_mila.primitives import DEFAULT_SKILL_SPECS, SkillSpec
 from lerobot_mila.primitives.fitting import check_tied_dims
@@ -170,6 +170,11 @@ class MilaConfig(PreTrainedConfig):
 
     # ------------------------------------------------------------------ training
     optimizer_lr: float = 1e-3
+    optimizer_lr_end: float | None = 1e-4
+    """The learning rate falls along a cosine from optimizer_lr to this over the run (LeRobot's
+    cosine schedule, scaled to --steps); None keeps it constant. Why: at a constant 1e-3 the
+    training goal error flattened over the last quarter of the recipe's run (1.5 -> 1.3 cm over
+    its last 1400 of 5470 steps), while the grasp needs about 1 cm."""
     optimizer_weight_decay: float = 0.0
     torch_threads: int = 1
     """torch.set_num_threads when the policy is built (0 leaves torch's default): on a busy
@@ -216,6 +221,9 @@ class MilaConfig(PreTrainedConfig):
             raise ValueError(f"--policy.eq6_timing={self.eq6_timing!r}: choose predicted or segmented")
         if self.eq6_timing == "segmented" and self.segment_duration_weight <= 0:
             raise ValueError("--policy.eq6_timing=segmented needs the segmentation: --policy.segment_duration_weight > 0")
+        if self.optimizer_lr_end is not None and not 0 < self.optimizer_lr_end <= self.optimizer_lr:
+            raise ValueError(f"--policy.optimizer_lr_end={self.optimizer_lr_end} must lie in (0, --policy.optimizer_lr="
+                             f"{self.optimizer_lr}], or be None for a constant rate")
         if self.max_segmentation_cost_ratio != 0 and not self.max_segmentation_cost_ratio > 1:
             raise ValueError("--policy.max_segmentation_cost_ratio must be 0 (keep every demo) or > 1 (a multiple "
                              f"of the median cost), got {self.max_segmentation_cost_ratio}")
@@ -263,8 +271,12 @@ class MilaConfig(PreTrainedConfig):
     def get_optimizer_preset(self) -> AdamConfig:
         return AdamConfig(lr=self.optimizer_lr, weight_decay=self.optimizer_weight_decay, grad_clip_norm=10.0)
 
-    def get_scheduler_preset(self) -> None:
-        return None
+    def get_scheduler_preset(self) -> CosineDecayWithWarmupSchedulerConfig | None:
+        if self.optimizer_lr_end is None:
+            return None
+        # num_decay_steps far above any run: LeRobot then stretches the decay over exactly --steps.
+        return CosineDecayWithWarmupSchedulerConfig(num_warmup_steps=0, num_decay_steps=10**9,
+                                                    peak_lr=self.optimizer_lr, decay_lr=self.optimizer_lr_end)
 
     def validate_features(self) -> None:
         features = self.input_features or {}
