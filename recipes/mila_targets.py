@@ -15,7 +15,7 @@ Stages (each skipped when its result is in --output, default outputs/mila_target
   4. per variant, lerobot-eval on the held-out objects with one-shot adaptation (success, videos
      of the first 10 episodes), then the same seeds in this process
      (lerobot_mila.policy_rollout) for what eval_info.json does not hold: misplacement and
-     select_action latency at glance steps and at plain steps;
+     select_action latency at glance steps and at plain steps; --eval-jobs variants at a time;
   5. results.md (table, targets, benchmarks) and results.json.
 """
 
@@ -24,7 +24,9 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import multiprocessing
 import time
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 from tqdm import tqdm
@@ -105,6 +107,22 @@ def in_process_pass(checkpoint: Path, datasets: pipeline.Datasets, variant: str,
     return result
 
 
+def evaluate_variant(checkpoint: Path, datasets: pipeline.Datasets, variant: str, args, output: Path) -> dict:
+    """lerobot-eval on one variant, then its in-process replay: the variant's row of the table."""
+    summary = pipeline.evaluate(checkpoint, output / f"eval_{variant}", datasets, variant=variant,
+                                n_episodes=args.episodes, seed=args.seed, image_size=args.image_size,
+                                episode_length=args.episode_length)
+    replay = in_process_pass(checkpoint, datasets, variant, summary["seeds"], args, output)
+    row = pipeline.variant_row(variant, summary, replay["misplaced"])
+    row["latency"] = replay["latency"]
+    row["agreement"] = sum(a == b for a, b in zip(summary["per_episode_success"], replay["success"], strict=True))
+    row["videos"] = summary["video_paths"][:2]
+    # Where the failed episodes of the replay stopped (an older replay file has no stages).
+    stages = [s for s, ok in zip(replay.get("final_stage", []), replay["success"], strict=False) if not ok]
+    row["failures_by_stage"] = {name: stages.count(i) for i, name in enumerate(STAGES[:-1])} if stages else None
+    return row
+
+
 def report(rows: list[dict], bench: dict, train_info: dict, args) -> str:
     lines = [f"# MiLa on issue 5's targets{' (quick mode: NOT the targets run)' if args.quick else ''}", "",
              f"Held-out objects (`--env.object_set=test`), one-shot adapted, {args.episodes} episodes per variant, "
@@ -166,6 +184,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--episode-length", type=int, default=300)
     parser.add_argument("--seed", type=int, default=1000)
     parser.add_argument("--workers", type=int, default=None)
+    parser.add_argument("--eval-jobs", type=int, default=2,
+                        help="variants evaluated at the same time (default 2: a job keeps one core busy)")
     args = parser.parse_args(argv)
     quick = args.quick
     defaults = {"minutes": (55.0, 1.0), "episodes": (50, 2), "meta_episodes": (10, 2), "object_stride": (1, 6),
@@ -197,21 +217,18 @@ def main(argv: list[str] | None = None) -> int:
         else None
     bench = bench or rates
 
-    rows = []
-    for k, variant in enumerate(args.variants):
-        clock.stage(f"4/5 evaluation {k + 1}/{len(args.variants)}: {variant}")
-        summary = pipeline.evaluate(checkpoint, output / f"eval_{variant}", datasets, variant=variant,
-                                    n_episodes=args.episodes, seed=args.seed, image_size=args.image_size,
-                                    episode_length=args.episode_length)
-        replay = in_process_pass(checkpoint, datasets, variant, summary["seeds"], args, output)
-        row = pipeline.variant_row(variant, summary, replay["misplaced"])
-        row["latency"] = replay["latency"]
-        row["agreement"] = sum(a == b for a, b in zip(summary["per_episode_success"], replay["success"], strict=True))
-        row["videos"] = summary["video_paths"][:2]
-        # Where the failed episodes of the replay stopped (an older replay file has no stages).
-        stages = [s for s, ok in zip(replay.get("final_stage", []), replay["success"], strict=False) if not ok]
-        row["failures_by_stage"] = {name: stages.count(i) for i, name in enumerate(STAGES[:-1])} if stages else None
-        rows.append(row)
+    jobs = max(1, min(args.eval_jobs, len(args.variants)))
+    if jobs == 1:
+        rows = []
+        for k, variant in enumerate(args.variants):
+            clock.stage(f"4/5 evaluation {k + 1}/{len(args.variants)}: {variant}")
+            rows.append(evaluate_variant(checkpoint, datasets, variant, args, output))
+    else:
+        clock.stage(f"4/5 evaluation of {len(args.variants)} variants, {jobs} at a time")
+        # Spawned, not forked: each worker builds its own MuJoCo renderer.
+        with ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
+            futures = [pool.submit(evaluate_variant, checkpoint, datasets, v, args, output) for v in args.variants]
+            rows = [future.result() for future in futures]
 
     clock.stage("5/5 report")
     text = report(rows, bench, train_info, args)
