@@ -1,13 +1,13 @@
 """MiLa against issue 5's targets: held-out objects, one-shot adapted, 50 episodes per variant.
 
-    python -m recipes.mila_targets                 # full: about 60 min of training + the evaluations
+    python -m recipes.mila_targets                 # full: about 1 h 45 min (55 min of it training)
     python -m recipes.mila_targets --quick         # tiny, same code path (a few minutes)
 
 Targets: success >= 90% on clean, >= 80% on occlusion, >= 85% on perturbation; misplacement
 <= 5%; trained on this machine's CPU in <= 60 min from the recipe's datasets.
 
 Stages (each skipped when its result is in --output, default outputs/mila_targets[_quick]):
-  1. datasets: meta (10 demos per training object), skills (6 per skill), one-shot (1 per held-out
+  1. datasets: meta (25 demos per training object), skills (6 per skill), one-shot (1 per held-out
      object), through lerobot_mila.pipeline.ensure_datasets;
   2. throughput: a short lerobot-train run measures steps/s; --steps is derived from --minutes
      (the budget covers the whole lerobot-train process, start-up and checkpoint included);
@@ -173,7 +173,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--steps", type=int, default=None, help="training steps (default: from --minutes)")
     parser.add_argument("--episodes", type=int, default=None, help="evaluation episodes per variant (default 50)")
     parser.add_argument("--variants", nargs="+", default=list(TARGETS))
-    parser.add_argument("--meta-episodes", type=int, default=None, help="meta demos per training object (default 10)")
+    parser.add_argument("--meta-episodes", type=int, default=None, help="meta demos per training object (default 25)")
     parser.add_argument("--object-stride", type=int, default=None, help="meta set: every N-th training object (1)")
     parser.add_argument("--skills-episodes", type=int, default=6)
     parser.add_argument("--image-size", type=int, default=64)
@@ -184,11 +184,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--episode-length", type=int, default=300)
     parser.add_argument("--seed", type=int, default=1000)
     parser.add_argument("--workers", type=int, default=None)
-    parser.add_argument("--eval-jobs", type=int, default=2,
-                        help="variants evaluated at the same time (default 2: a job keeps one core busy)")
+    parser.add_argument("--eval-jobs", type=int, default=3,
+                        help="variants evaluated at the same time (default 3: on 2 cores, 3 jobs ran "
+                             "lerobot-eval of 50 episodes each in 10 min)")
     args = parser.parse_args(argv)
     quick = args.quick
-    defaults = {"minutes": (55.0, 1.0), "episodes": (50, 2), "meta_episodes": (10, 2), "object_stride": (1, 6),
+    defaults = {"minutes": (55.0, 1.0), "episodes": (50, 2), "meta_episodes": (25, 2), "object_stride": (1, 6),
                 "probe_steps": (30, 4)}
     for name, (full, small) in defaults.items():
         if getattr(args, name) is None:
