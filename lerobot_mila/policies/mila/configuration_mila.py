@@ -149,8 +149,8 @@ class MilaConfig(PreTrainedConfig):
     their best one-pass-per-skill segmentation) is above this multiple of the dataset's median:
     demos the repertoire cannot explain, such as a re-grasp, whose inferred goals are wrong.
     Why 5: on the recipe's 180 meta demos the costs' median is 314, the 169 lowest stay below
-    1000 and the 11 highest (3 to 56 times the median, the longest episodes, re-grasps among
-    them) lie above 1800. A task keeps at least 2 demos. 0 keeps every demo."""
+    1000 and the 11 highest (6 to 56 times the median, the longest episodes, re-grasps among
+    them) lie above 1800; on 450 demos it left out 28. A task keeps at least 2 demos. 0 keeps every demo."""
     min_frames_per_subtask: int = 3
     """A training episode needs at least this many frames per subtask."""
 
@@ -174,7 +174,8 @@ class MilaConfig(PreTrainedConfig):
     """The learning rate falls along a cosine from optimizer_lr to this over the run (LeRobot's
     cosine schedule, scaled to --steps); None keeps it constant. Why: at a constant 1e-3 the
     training goal error flattened over the last quarter of the recipe's run (1.5 -> 1.3 cm over
-    its last 1400 of 5470 steps), while the grasp needs about 1 cm."""
+    its last 1400 of 5470 steps), while the grasp needs about 1 cm. Not measured on its own: it
+    came in with 2.5 times the demos (issue 5's notes)."""
     optimizer_weight_decay: float = 0.0
     torch_threads: int = 1
     """torch.set_num_threads when the policy is built (0 leaves torch's default): on a busy
