@@ -2,6 +2,7 @@
 
     python -m recipes.oracle_plans --episodes 20 --variants clean perturbation
     python -m recipes.oracle_plans --untied
+    python -m recipes.oracle_plans --reach-offsets 0.5 1 1.5 2 3   # how precise the reach must be
 
 MiLa's high-level policy only chooses each subtask's goal and duration; the DMPs and the
 closed-loop executor (`policies/mila/planner.py`) do the rest. This recipe asks whether that
@@ -16,6 +17,10 @@ run the same plans under their occlusions and pushes.
 The repertoire is MiLa's default (MilaConfig: reach, place, approach, push, x/y tied), fitted
 the way the skills dataset is: from expert episodes on the training objects whose primitives
 ran once each, in order. `--untied` fits every axis on its own.
+
+`--reach-offsets` runs the clean seeds again with the plan's reach goal moved by each offset (cm)
+in the table plane, in a seeded random direction per seed: how close to the expert's goal the
+high-level policy's reach must land for the grasp to hold.
 """
 
 from __future__ import annotations
@@ -32,7 +37,7 @@ from tqdm import tqdm
 from lerobot_mila.data.collection.segments import clean_skill_runs, skill_runs
 from lerobot_mila.data.rollout import run_expert_episode
 from lerobot_mila.envs import MilaPandaEnv
-from lerobot_mila.envs.task import MARKER_TOLERANCE
+from lerobot_mila.envs.task import MARKER_TOLERANCE, STAGES
 from lerobot_mila.policies.mila.configuration_mila import MilaConfig
 from lerobot_mila.policies.mila.planner import SubtaskExecutor
 from lerobot_mila.primitives import SkillRepertoire
@@ -94,6 +99,29 @@ def run_plan(env, seed: int, plan, repertoire: SkillRepertoire, config: MilaConf
             "basket_to_marker_m": float(np.linalg.norm(state["marker_xy"] - state["basket_pos"][:2]))}
 
 
+def reach_tolerance(args, repertoire: SkillRepertoire, config: MilaConfig) -> dict:
+    """Success of the clean oracle plans with the reach goal moved by each of args.reach_offsets cm."""
+    env = MilaPandaEnv(task="clean", object_set="test", image_height=32, image_width=32)
+    seeds = range(TEST_SEED, TEST_SEED + args.episodes)
+    plans = {seed: oracle_plan(run_expert_episode(env, seed), repertoire.n_skills, config.dt)
+             for seed in tqdm(seeds, desc="expert plans")}
+    rng = np.random.default_rng(0)
+    rows = []
+    for offset_cm in args.reach_offsets:
+        runs = []
+        for seed, plan in tqdm(plans.items(), desc=f"reach goal {offset_cm:g} cm off"):
+            if plan is None:
+                continue
+            angle = rng.uniform(0.0, 2.0 * np.pi)
+            goal, duration = plan[0]
+            moved = goal + offset_cm / 100.0 * np.array([np.cos(angle), np.sin(angle), 0.0])
+            runs.append(run_plan(env, seed, [(moved, duration), *plan[1:]], repertoire, config))
+        rows.append({"offset_cm": offset_cm, "episodes": len(runs), "success": sum(r["success"] for r in runs),
+                     "ended_in_reach": sum(r["stage"] == STAGES.index("reach") for r in runs)})
+    env.close()
+    return {"rows": rows}
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--episodes", type=int, default=20, help="held-out seeds per variant")
@@ -101,12 +129,24 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--untied", action="store_true", help="fit every axis on its own (MiLa ties x and y)")
     parser.add_argument("--demos-per-skill", type=int, default=6,
                         help="1 fits the DMP, the rest its covariance (8 components need about 6)")
+    parser.add_argument("--reach-offsets", type=float, nargs="+", metavar="CM", default=None,
+                        help="instead of the variants: the clean seeds with the reach goal moved by each offset")
     parser.add_argument("--output", type=Path, default=Path("outputs/oracle_plans"))
     args = parser.parse_args(argv)
     torch.set_num_threads(1)
     config = MilaConfig(tied_dims=[] if args.untied else MilaConfig().tied_dims)
     started = time.time()
     repertoire = fit_from_expert(args.demos_per_skill, config)
+    if args.reach_offsets:
+        result = reach_tolerance(args, repertoire, config)
+        args.output.mkdir(parents=True, exist_ok=True)
+        out = args.output / "reach_tolerance.json"
+        out.write_text(json.dumps({**result, "wall_s": time.time() - started}, indent=1))
+        print("| reach goal off by (cm) | success | ended in stage reach |\n|---|---|---|")
+        for row in result["rows"]:
+            print(f"| {row['offset_cm']:g} | {row['success']}/{row['episodes']} | {row['ended_in_reach']} |")
+        print(f"wrote {out} ({time.time() - started:.0f} s)")
+        return 0
     results = {}
     # The plans come from the expert's clean episode of each seed (a seed gives the same layout in
     # every variant): a plan is what one glance at the scene could give, and the expert's own
