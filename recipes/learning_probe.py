@@ -6,7 +6,7 @@
 
 The same loop as lerobot-train's (forward, backward, gradient clipping at 10, Adam), without its
 start-up and checkpoints, so configurations can be compared in a few minutes each. `--set`
-takes any MilaConfig field (values parsed as JSON, else kept as strings). With inner_steps=0 a
+takes any MilaConfig field, parsed as lerobot-train parses --policy.<field>=<value>. With inner_steps=0 a
 step costs about a fifth of a second-order MAML step, which is how the loss's defaults were
 chosen (the closing note of issue 5 has the figures). The goal error is the distance of each
 predicted goal from the demo at the skill's inferred end (goal_error_<skill>_m of lerobot-train).
@@ -15,25 +15,11 @@ predicted goal from the demo at the skill's inferred end (goal_error_<skill>_m o
 from __future__ import annotations
 
 import argparse
-import json
 import time
 from pathlib import Path
 
 import numpy as np
 import torch
-
-
-def parse_overrides(items: list[str]) -> dict:
-    values = {}
-    for item in items:
-        key, sep, raw = item.partition("=")
-        if not sep:
-            raise SystemExit(f"--set {item!r}: write it as field=value, e.g. --set inner_steps=0")
-        try:
-            values[key] = json.loads(raw)
-        except json.JSONDecodeError:
-            values[key] = raw
-    return values
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -45,29 +31,33 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--batch-size", type=int, default=8)
     parser.add_argument("--lr", type=float, default=1e-3)
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--set", action="append", default=[], dest="overrides", help="MilaConfig field=value")
+    parser.add_argument("--set", action="append", default=[], dest="overrides",
+                        help="MilaConfig field=value, as lerobot-train's --policy.field=value")
     args = parser.parse_args(argv)
     for name in ("meta", "skills"):
         if not (args.data / name / "meta" / "info.json").is_file():
             parser.error(f"{args.data / name} is not a LeRobot dataset: run python -m recipes.mila_targets first "
                          "(its datasets stage), or point --data at a folder with meta/ and skills/")
 
+    import draccus
+
     import lerobot_mila  # noqa: F401  (registers the policy)
     from lerobot.configs.policies import PreTrainedConfig
     from lerobot.datasets.dataset_metadata import LeRobotDatasetMetadata
     from lerobot.policies.factory import make_policy
 
-    overrides = parse_overrides(args.overrides)
-    config = PreTrainedConfig.get_choice_class("mila")(
-        device="cpu", push_to_hub=False, skills_repo_id=args.skills_repo_id, skills_root=str(args.data / "skills"),
-        frame_cache_dir=str(args.data.parent / "frame_cache"), **overrides)
+    # draccus, as lerobot-train's --policy.<field>=<value> is parsed: the same values mean the same.
+    config = draccus.parse(PreTrainedConfig.get_choice_class("mila"), args=[
+        "--device=cpu", "--push_to_hub=false", f"--skills_repo_id={args.skills_repo_id}",
+        f"--skills_root={args.data / 'skills'}", f"--frame_cache_dir={args.data.parent / 'frame_cache'}",
+        *(f"--{item}" for item in args.overrides)])
     torch.manual_seed(args.seed)
     policy = make_policy(config, ds_meta=LeRobotDatasetMetadata(args.meta_repo_id, root=args.data / "meta"))
     optimizer = torch.optim.Adam(policy.get_optim_params(), args.lr)
     rng = np.random.default_rng(args.seed)
     names = list(config.skill_names)
     history, started = [], time.perf_counter()
-    print(f"{overrides or 'defaults'}: goal error (cm) per skill {names}, mean over the last 50 steps")
+    print(f"{' '.join(args.overrides) or 'defaults'}: goal error (cm) per skill {names}, mean over the last 50 steps")
     for step in range(1, args.steps + 1):
         batch = {"episode_index": torch.tensor(rng.choice(policy.episodes.episodes, args.batch_size))}
         loss, metrics = policy.forward(batch)

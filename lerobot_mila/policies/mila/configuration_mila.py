@@ -149,8 +149,8 @@ class MilaConfig(PreTrainedConfig):
     their best one-pass-per-skill segmentation) is above this multiple of the dataset's median:
     demos the repertoire cannot explain, such as a re-grasp, whose inferred goals are wrong.
     Why 5: on the recipe's 180 meta demos the costs' median is 314, the 169 lowest stay below
-    1000 and the 11 highest (6 to 56 times the median, the longest episodes, re-grasps among
-    them) lie above 1800; on 450 demos it left out 28. A task keeps at least 2 demos. 0 keeps every demo."""
+    1000 and the 11 highest (6 to 56 times the median, long episodes of 110-268 frames,
+    re-grasps among them) lie above 1800; on 450 demos it left out 28. A task keeps at least 2 demos. 0 keeps every demo."""
     min_frames_per_subtask: int = 3
     """A training episode needs at least this many frames per subtask."""
 
