@@ -13,10 +13,9 @@ from dataclasses import dataclass, field
 from lerobot.configs import FeatureType, NormalizationMode, PreTrainedConfig
 from lerobot.optim import AdamConfig, CosineDecayWithWarmupSchedulerConfig
 
+from lerobot_mila.policies.encoder import ENCODERS
 from lerobot_mila.primitives import DEFAULT_SKILL_SPECS, SkillSpec
 from lerobot_mila.primitives.fitting import check_tied_dims
-
-from .encoder import ENCODERS
 
 ADAPT_SCOPES = ("all", "head")
 
@@ -83,7 +82,7 @@ class MilaConfig(PreTrainedConfig):
     # ------------------------------------------------------------------ network
     image_size: int = 64
     encoder: str = "keypoints"
-    """"keypoints" (spatial softmax) or "flatten" (policies/mila/encoder.py compares them)."""
+    """"keypoints" (spatial softmax) or "flatten" (policies/encoder.py compares them)."""
     encoder_channels: list[int] = field(default_factory=lambda: [32, 32, 64, 64])
     encoder_keypoints: int = 32
     embedding_dim: int = 64

@@ -11,7 +11,9 @@ import numpy as np
 from lerobot_mila.primitives import SkillRepertoire
 from lerobot_mila.primitives.dmp import DMPConfig
 
-from .episode_index import MilaDataError, check_feature, describe, episode_tasks, read_columns
+from lerobot_mila.policies.dataset_files import check_feature, describe, episode_tasks, read_columns
+
+from .episode_index import MilaDataError
 
 logger = logging.getLogger(__name__)
 

@@ -26,54 +26,17 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
 import torch
 from tqdm import tqdm
 
+from lerobot_mila.policies.dataset_files import DatasetError, check_feature, decode_frames, describe, episode_tasks, read_columns
 from lerobot_mila.primitives import Segmenter
-
-from .encoder import resize_images
 
 logger = logging.getLogger(__name__)
 
 
-class MilaDataError(ValueError):
-    """A dataset MiLa cannot learn from; the message names the dataset, episode or key and the fix."""
-
-
-def describe(meta) -> str:
-    return f"dataset {meta.repo_id!r} (root {meta.root})"
-
-
-def read_columns(meta, columns: list[str]) -> dict[int, dict[str, np.ndarray]]:
-    """Per episode index, the requested columns of its frames in frame order, read from the
-    dataset's parquet files."""
-    files = sorted(Path(meta.root, "data").glob("**/*.parquet"))
-    if not files:
-        raise MilaDataError(f"{describe(meta)} has no data files under {Path(meta.root, 'data')}: pull or record it first")
-    table = pd.concat([pd.read_parquet(f, columns=["episode_index", "frame_index", *columns]) for f in files])
-    table = table.sort_values(["episode_index", "frame_index"])
-    episodes = {}
-    for episode, rows in table.groupby("episode_index", sort=True):
-        episodes[int(episode)] = {c: np.stack(rows[c].to_numpy()).astype(np.float32) for c in columns}
-    return episodes
-
-
-def episode_tasks(meta) -> dict[int, str]:
-    tasks = {}
-    for row in meta.episodes:
-        names = list(row["tasks"])
-        tasks[int(row["episode_index"])] = names[0] if names else ""
-    return tasks
-
-
-def check_feature(meta, key: str, what: str, flag: str) -> None:
-    if key not in meta.features:
-        present = [k for k in meta.features if k.startswith("observation.")]
-        raise MilaDataError(
-            f"{describe(meta)} has no {what} {key!r} (it has {present}): record it, or point "
-            f"{flag} at the key that holds it"
-        )
+# The name MiLa's messages and tests have always used for the shared error.
+MilaDataError = DatasetError
 
 
 @dataclass
@@ -225,23 +188,13 @@ class EpisodeIndex:
             frames = np.load(path, mmap_mode="r")
             if frames.shape == shape:
                 return frames
-        from lerobot.datasets.video_utils import decode_video_frames
-
         path.parent.mkdir(parents=True, exist_ok=True)
         partial = path.with_suffix(f".partial-{os.getpid()}.npy")
         out = np.lib.format.open_memmap(partial, mode="w+", dtype=np.uint8, shape=shape)
-        key = self.config.image_key
-        rows = {int(r["episode_index"]): r for r in meta.episodes}
         logger.info("MiLa: decoding %d frames of %s once into %s", total, self.description, path)
         for episode in tqdm(self.episodes, desc="MiLa: decoding frames once", unit="episode", leave=False):
-            row, length = rows[episode], self.lengths[episode]
-            video = Path(meta.root) / meta.get_video_file_path(episode, key)
-            start = float(row[f"videos/{key}/from_timestamp"])
-            stamps = [start + i / meta.fps for i in range(length)]
-            decoded = decode_video_frames(video, stamps, tolerance_s=1e-4, return_uint8=True)  # (T, 3, H, W)
-            resized = resize_images(decoded.float() / 255.0, size)
-            offset = self.offsets[episode]
-            out[offset : offset + length] = (resized * 255.0).round().clamp(0, 255).to(torch.uint8).numpy()
+            offset, length = self.offsets[episode], self.lengths[episode]
+            out[offset : offset + length] = decode_frames(meta, episode, self.config.image_key, range(length), size)
         out.flush()
         del out
         partial.replace(path)  # readers never see a half-written cache

@@ -22,7 +22,7 @@ import math
 import torch
 from torch import nn
 
-from .encoder import make_encoder
+from lerobot_mila.policies.encoder import make_encoder
 
 
 class HighLevelPolicy(nn.Module):
