@@ -24,6 +24,9 @@ class MilaPandaEnvConfig(EnvConfig):
 
     task: clean | occlusion | perturbation | occlusion_perturbation.
     object_set: train | test | path of a YAML/JSON object set.
+    privileged: add observation.subtask_index and observation.goal_images, the active subtask and
+    the demonstrator's goal image of each subtask of this episode (envs/privileged.py), which the
+    baselines gcbc and maml need at evaluation. MiLa never uses them.
     """
 
     task: str | None = "clean"
@@ -38,6 +41,7 @@ class MilaPandaEnvConfig(EnvConfig):
     perturbation_rate_per_min: float = 6.0
     perturbation_displacement_min_m: float = 0.05
     perturbation_displacement_max_m: float = 0.15
+    privileged: bool = False
     features: dict[str, PolicyFeature] = field(
         default_factory=lambda: {
             ACTION: PolicyFeature(type=FeatureType.ACTION, shape=(4,)),
@@ -83,6 +87,7 @@ class MilaPandaEnvConfig(EnvConfig):
             "image_width": self.observation_width,
             "episode_length": self.episode_length,
             "max_episode_steps": self.episode_length,
+            "privileged": self.privileged,
             "occlusion": {
                 "rate_per_min": self.occlusion_rate_per_min,
                 "coverage": (self.occlusion_coverage_min, self.occlusion_coverage_max),

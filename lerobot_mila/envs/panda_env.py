@@ -9,7 +9,9 @@ tracks the target at the physics rate (2 ms), the env acts at 10 Hz.
 Observation: ``pixels = {"top": HxWx3 uint8}`` and ``agent_pos`` (11,) float32 ordered as
 AGENT_POS_NAMES: the 7 arm joint positions (rad), the gripper closure in [0, 1] (0 open,
 1 closed, measured on the finger driver joint, same convention as the command), and the
-end-effector position x, y, z (m).
+end-effector position x, y, z (m). With ``privileged=True`` (``--env.privileged=true``) also
+``subtask_index`` and ``goal_images``, the signals the paper gave its baselines (envs/privileged.py;
+MiLa never asks for them).
 """
 
 from __future__ import annotations
@@ -32,6 +34,7 @@ from lerobot_mila.envs.disturbances import (
 )
 from lerobot_mila.envs.layout import Layout, sample_layout
 from lerobot_mila.envs.objects import ObjectSpec, load_object_set
+from lerobot_mila.envs.privileged import SubtaskGoals
 from lerobot_mila.envs.scene import (
     GRIPPER_DOWN_QUAT,
     OBJECT_PARK_Z,
@@ -67,6 +70,7 @@ class MilaPandaEnv(gym.Env):
         occlusion: OcclusionConfig | dict | None = None,
         perturbation: PerturbationConfig | dict | None = None,
         msaa_samples: int = 0,
+        privileged: bool = False,
     ):
         if task not in VARIANTS:
             raise ValueError(f"unknown task variant {task!r}: choose one of {VARIANTS}")
@@ -86,6 +90,10 @@ class MilaPandaEnv(gym.Env):
         )
         self.occluded = "occlusion" in task
         self.perturbed = "perturbation" in task
+        self.privileged = bool(privileged)
+        self.render_each_step = True
+        """False: step() leaves the camera alone and render() draws on demand (the privileged
+        twin keeps only a few frames of its episode)."""
 
         self.model = build_model()
         self.model.vis.global_.offwidth = max(image_width, 640)
@@ -103,12 +111,15 @@ class MilaPandaEnv(gym.Env):
         self._renderer.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = False
         self._start_qpos = self._settle_start_pose()
 
-        self.observation_space = spaces.Dict(
-            {
-                "pixels": spaces.Dict({"top": spaces.Box(0, 255, (image_height, image_width, 3), dtype=np.uint8)}),
-                "agent_pos": spaces.Box(-np.inf, np.inf, (len(AGENT_POS_NAMES),), dtype=np.float32),
-            }
-        )
+        observations = {
+            "pixels": spaces.Dict({"top": spaces.Box(0, 255, (image_height, image_width, 3), dtype=np.uint8)}),
+            "agent_pos": spaces.Box(-np.inf, np.inf, (len(AGENT_POS_NAMES),), dtype=np.float32),
+        }
+        self._subtask_goals: SubtaskGoals | None = None
+        if self.privileged:
+            self._subtask_goals = SubtaskGoals(image_height, image_width)
+            observations.update(self._subtask_goals.observation_space)
+        self.observation_space = spaces.Dict(observations)
         self.action_space = spaces.Box(
             low=np.array([*WORKSPACE[0], 0.0], dtype=np.float32),
             high=np.array([*WORKSPACE[1], 1.0], dtype=np.float32),
@@ -117,6 +128,7 @@ class MilaPandaEnv(gym.Env):
         self.object: ObjectSpec = self.objects[0]
         self.task_description = self.object.task_description
         self.layout: Layout | None = None
+        self.episode_seed: int | None = None
         self._frame: np.ndarray | None = None
 
     # ----------------------------------------------------------------------------- setup
@@ -163,11 +175,16 @@ class MilaPandaEnv(gym.Env):
 
     # ----------------------------------------------------------------------------- gym API
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        """options: "object" (a name of the object set) fixes the object; "episode_seed" (the
+        `episode_seed` of an earlier reset) replays that episode's scene, e.g. on a copy of the env."""
         super().reset(seed=seed)
         options = options or {}
         # One episode seed feeds separate generators for layout, occlusion and pushes, so that
         # the same seed gives the same scene in every variant.
         episode_seed = int(self.np_random.integers(2**63 - 1))
+        if options.get("episode_seed") is not None:
+            episode_seed = int(options["episode_seed"])
+        self.episode_seed = episode_seed
         layout_rng, occlusion_rng, push_rng = (np.random.default_rng(s) for s in np.random.SeedSequence(episode_seed).spawn(3))
         if "object" in options:
             names = [o.name for o in self.objects]
@@ -200,6 +217,8 @@ class MilaPandaEnv(gym.Env):
         self._failure = ""
         self._update_task()
         self._frame = self._render_top()
+        if self._subtask_goals is not None:
+            self._subtask_goals.demonstrate(self)
         return self._observation(), self._info()
 
     def step(self, action):
@@ -223,7 +242,7 @@ class MilaPandaEnv(gym.Env):
             info = self._info()
             return self._last_obs, 0.0, True, False, info
         self._update_task()
-        self._frame = self._render_top()
+        self._frame = self._render_top() if self.render_each_step else None
         obs = self._observation()
         success = self._state.success
         return obs, float(success), success, False, self._info()
@@ -235,6 +254,8 @@ class MilaPandaEnv(gym.Env):
         return self._frame
 
     def close(self) -> None:
+        if getattr(self, "_subtask_goals", None) is not None:
+            self._subtask_goals.close()
         if getattr(self, "_finalizer", None) is not None:
             self._finalizer()
 
@@ -329,6 +350,8 @@ class MilaPandaEnv(gym.Env):
 
     def _observation(self) -> dict:
         obs = {"pixels": {"top": self._frame}, "agent_pos": self._agent_pos()}
+        if self._subtask_goals is not None:
+            obs.update(self._subtask_goals.observation(self._state.stage))
         self._last_obs = obs
         return obs
 
