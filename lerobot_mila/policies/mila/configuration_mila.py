@@ -11,9 +11,9 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from lerobot.configs import FeatureType, NormalizationMode, PreTrainedConfig
-from lerobot.optim import AdamConfig, CosineDecayWithWarmupSchedulerConfig
 
 from lerobot_mila.policies.encoder import ENCODERS
+from lerobot_mila.policies.presets import PluginTrainingPresets, identity_normalization
 from lerobot_mila.primitives import DEFAULT_SKILL_SPECS, SkillSpec
 from lerobot_mila.primitives.fitting import check_tied_dims
 
@@ -22,7 +22,7 @@ ADAPT_SCOPES = ("all", "head")
 
 @PreTrainedConfig.register_subclass("mila")
 @dataclass
-class MilaConfig(PreTrainedConfig):
+class MilaConfig(PluginTrainingPresets, PreTrainedConfig):
     """Meta-Imitation Learning with Adaptive Dynamical Primitives.
 
     Data: `--dataset.repo_id` is the meta-training dataset (whole unsegmented demos, one task per
@@ -180,14 +180,7 @@ class MilaConfig(PreTrainedConfig):
     """torch.set_num_threads when the policy is built (0 leaves torch's default): on a busy
     small machine more threads are slower for these small tensors."""
 
-    normalization_mapping: dict[str, NormalizationMode] = field(
-        default_factory=lambda: {
-            # MiLa works in metres and raw pixels: the DMPs need absolute positions.
-            "VISUAL": NormalizationMode.IDENTITY,
-            "STATE": NormalizationMode.IDENTITY,
-            "ACTION": NormalizationMode.IDENTITY,
-        }
-    )
+    normalization_mapping: dict[str, NormalizationMode] = field(default_factory=identity_normalization)
 
     def __post_init__(self):
         super().__post_init__()
@@ -221,9 +214,7 @@ class MilaConfig(PreTrainedConfig):
             raise ValueError(f"--policy.eq6_timing={self.eq6_timing!r}: choose predicted or segmented")
         if self.eq6_timing == "segmented" and self.segment_duration_weight <= 0:
             raise ValueError("--policy.eq6_timing=segmented needs the segmentation: --policy.segment_duration_weight > 0")
-        if self.optimizer_lr_end is not None and not 0 < self.optimizer_lr_end <= self.optimizer_lr:
-            raise ValueError(f"--policy.optimizer_lr_end={self.optimizer_lr_end} must lie in (0, --policy.optimizer_lr="
-                             f"{self.optimizer_lr}], or be None for a constant rate")
+        self.check_learning_rates()
         if self.max_segmentation_cost_ratio != 0 and not self.max_segmentation_cost_ratio > 1:
             raise ValueError("--policy.max_segmentation_cost_ratio must be 0 (keep every demo) or > 1 (a multiple "
                              f"of the median cost), got {self.max_segmentation_cost_ratio}")
@@ -254,29 +245,6 @@ class MilaConfig(PreTrainedConfig):
         return self.inner_steps if self.adaptation_steps is None else self.adaptation_steps
 
     # ------------------------------------------------------------------ LeRobot's contract
-
-    @property
-    def observation_delta_indices(self) -> None:
-        # The sampler's single frame only names its episode: forward reads whole episodes.
-        return None
-
-    @property
-    def action_delta_indices(self) -> None:
-        return None
-
-    @property
-    def reward_delta_indices(self) -> None:
-        return None
-
-    def get_optimizer_preset(self) -> AdamConfig:
-        return AdamConfig(lr=self.optimizer_lr, weight_decay=self.optimizer_weight_decay, grad_clip_norm=10.0)
-
-    def get_scheduler_preset(self) -> CosineDecayWithWarmupSchedulerConfig | None:
-        if self.optimizer_lr_end is None:
-            return None
-        # num_decay_steps far above any run: LeRobot then stretches the decay over exactly --steps.
-        return CosineDecayWithWarmupSchedulerConfig(num_warmup_steps=0, num_decay_steps=10**9,
-                                                    peak_lr=self.optimizer_lr, decay_lr=self.optimizer_lr_end)
 
     def validate_features(self) -> None:
         features = self.input_features or {}
