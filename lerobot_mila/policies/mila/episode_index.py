@@ -18,18 +18,15 @@ Never read: `subtask_index` or any other annotation; only action, state, task an
 
 from __future__ import annotations
 
-import hashlib
-import json
 import logging
-import os
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 import torch
 from tqdm import tqdm
 
-from lerobot_mila.policies.dataset_files import DatasetError, check_feature, decode_frames, describe, episode_tasks, read_columns
+from lerobot_mila.policies.dataset_files import DatasetError, check_feature, describe, episode_tasks, read_columns
+from lerobot_mila.policies.frame_cache import cached_frames
 from lerobot_mila.primitives import Segmenter
 
 logger = logging.getLogger(__name__)
@@ -113,7 +110,8 @@ class EpisodeIndex:
                     f"have a single demo: {listed}. Record at least 2 demos per task, or leave those "
                     f"episodes out with --policy.exclude_episodes={sorted(e[0] for e in single.values())}"
                 )
-        self.frames = self._frame_cache(meta, offset)
+        spans = {e: (self.offsets[e], self.lengths[e]) for e in self.episodes}
+        self.frames = cached_frames(meta, spans, config.image_key, config.image_size, config.frame_cache_dir, "MiLa")
         self.segment_durations: dict[int, torch.Tensor] = {}
         self.unexplained: dict[int, float] = {}
         """Training episodes left out by `segment` (episode -> segmentation cost)."""
@@ -166,39 +164,6 @@ class EpisodeIndex:
             logger.info("MiLa: left out %d of %d demos of %s that the repertoire cannot explain (segmentation "
                         "cost above %.0f, %g x the median %.0f): episodes %s", len(dropped), len(costs),
                         self.description, limit, ratio, median, sorted(dropped))
-
-    # ------------------------------------------------------------------ frames
-
-    def _cache_path(self, meta, total: int) -> Path:
-        from lerobot.utils.constants import HF_LEROBOT_HOME
-
-        base = Path(self.config.frame_cache_dir) if self.config.frame_cache_dir else HF_LEROBOT_HOME / "mila_frame_cache"
-        info = Path(meta.root, "meta", "info.json")
-        stamp = info.stat().st_mtime_ns if info.exists() else 0
-        key = json.dumps([str(Path(meta.root).resolve()), meta.repo_id, total, self.config.image_key,
-                          self.config.image_size, stamp])
-        digest = hashlib.sha1(key.encode()).hexdigest()[:16]
-        return base / f"{meta.repo_id.replace('/', '--')}-{self.config.image_size}px-{digest}.npy"
-
-    def _frame_cache(self, meta, total: int) -> np.ndarray:
-        size = self.config.image_size
-        path = self._cache_path(meta, total)
-        shape = (total, 3, size, size)
-        if path.exists():
-            frames = np.load(path, mmap_mode="r")
-            if frames.shape == shape:
-                return frames
-        path.parent.mkdir(parents=True, exist_ok=True)
-        partial = path.with_suffix(f".partial-{os.getpid()}.npy")
-        out = np.lib.format.open_memmap(partial, mode="w+", dtype=np.uint8, shape=shape)
-        logger.info("MiLa: decoding %d frames of %s once into %s", total, self.description, path)
-        for episode in tqdm(self.episodes, desc="MiLa: decoding frames once", unit="episode", leave=False):
-            offset, length = self.offsets[episode], self.lengths[episode]
-            out[offset : offset + length] = decode_frames(meta, episode, self.config.image_key, range(length), size)
-        out.flush()
-        del out
-        partial.replace(path)  # readers never see a half-written cache
-        return np.load(path, mmap_mode="r")
 
     # ------------------------------------------------------------------ access
 
