@@ -13,12 +13,11 @@ from dataclasses import dataclass
 import torch
 from torch.func import functional_call
 
+from lerobot_mila.policies.inner_loop import Params, gradient_steps
 from lerobot_mila.primitives import SkillRepertoire, covariance_weighted_loss
 
 from .episode_index import Demo
 from .high_level import HighLevelPolicy
-
-Params = dict[str, torch.Tensor]
 
 
 @dataclass
@@ -127,19 +126,9 @@ def adapt(net: HighLevelPolicy, params: Params, repertoire, demo: Demo, config, 
           create_graph: bool) -> tuple[Params, list[float]]:
     """Inner MAML steps on `demo` (with its goal image). Returns the adapted parameters and the
     inner loss before each step."""
-    names = net.inner_parameter_names(config.adapt_scope)
-    losses = []
-    for _ in range(steps):
-        loss, _ = demo_loss(net, params, repertoire, demo, config, use_goal_image=True)
-        losses.append(float(loss.detach()))
-        grads = torch.autograd.grad(loss, [params[n] for n in names], create_graph=create_graph, allow_unused=True)
-        updated = dict(params)
-        for name, grad in zip(names, grads, strict=True):
-            if grad is not None:
-                # First order: the step's value is kept, its dependence on theta is not.
-                updated[name] = params[name] - config.inner_lr * (grad if create_graph else grad.detach())
-        params = updated
-    return params, losses
+    return gradient_steps(
+        lambda p: demo_loss(net, p, repertoire, demo, config, use_goal_image=True)[0], params,
+        net.inner_parameter_names(config.adapt_scope), config.inner_lr, steps, create_graph)
 
 
 def goal_errors(plan: Plan, demo: Demo, dt: float) -> torch.Tensor:
