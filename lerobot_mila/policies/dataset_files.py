@@ -25,6 +25,19 @@ def describe(meta) -> str:
     return f"dataset {meta.repo_id!r} (root {meta.root})"
 
 
+def open_dataset_meta(repo_id: str, root: str | None, *, what: str, flag: str, download_videos: bool):
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    try:
+        return LeRobotDataset(repo_id, root=root, download_videos=download_videos).meta
+    except Exception as err:  # LeRobot raises several kinds; the user needs to know which dataset
+        where = f"root {root}" if root else "the hub (HF_ENDPOINT)"
+        raise DatasetError(
+            f"could not open the {what} {repo_id!r} from {where}: {type(err).__name__}: {err}. "
+            f"Check {flag} (and its _root), or pull the dataset first"
+        ) from err
+
+
 def read_columns(meta, columns: list[str]) -> dict[int, dict[str, np.ndarray]]:
     """Per episode index, the requested columns of its frames in frame order, read from the
     dataset's parquet files."""

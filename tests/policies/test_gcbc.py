@@ -8,33 +8,13 @@ import json
 import numpy as np
 import pytest
 import torch
-from policy_datasets import TRAIN_REPO, dataset_meta, write_dataset, Segment
+from baseline_helpers import SIZE, baseline_policy, privileged_batch, record_goal_images, training_batches
+from policy_datasets import TRAIN_REPO, Segment, dataset_meta, write_dataset
 from test_mila_cli import BIN, run
 
 from lerobot_mila.policies.dataset_files import DatasetError, decode_frames
 from lerobot_mila.policies.gcbc.modeling_gcbc import GcbcPolicy
 from lerobot_mila.policies.segmented_demos import goal_frame_indices
-
-SIZE = 32
-
-
-def gcbc_policy(root, seed: int = 0, **overrides):
-    from lerobot.configs.policies import PreTrainedConfig
-    from lerobot.policies.factory import make_policy
-
-    torch.manual_seed(seed)
-    config = PreTrainedConfig.get_choice_class("gcbc")(device="cpu", push_to_hub=False, image_size=SIZE, **overrides)
-    return make_policy(config, ds_meta=dataset_meta(root))
-
-
-def training_batches(root, batch_size: int, seed: int = 0):
-    """Batches of frames as lerobot-train's loader gives them (shuffled single frames)."""
-    from lerobot.datasets.lerobot_dataset import LeRobotDataset
-
-    dataset = LeRobotDataset(TRAIN_REPO, root=root)
-    generator = torch.Generator().manual_seed(seed)
-    while True:
-        yield from torch.utils.data.DataLoader(dataset, batch_size=batch_size, shuffle=True, generator=generator)
 
 
 def test_a_frames_goal_is_where_its_subtask_next_rises():
@@ -43,7 +23,7 @@ def test_a_frames_goal_is_where_its_subtask_next_rises():
 
 
 def test_training_frames_carry_their_subtask_and_goal_image(policy_datasets):
-    policy = gcbc_policy(policy_datasets.train_root)
+    policy = baseline_policy("gcbc", policy_datasets.train_root)
     meta = dataset_meta(policy_datasets.train_root)
     record = policy_datasets.train_records[1]  # episode 1 of the training set
     first = policy.demos.first_index[1]
@@ -58,7 +38,7 @@ def test_training_frames_carry_their_subtask_and_goal_image(policy_datasets):
 
 
 def test_gcbc_fits_the_demos_actions(policy_datasets):
-    policy = gcbc_policy(policy_datasets.train_root)
+    policy = baseline_policy("gcbc", policy_datasets.train_root)
     optimizer = torch.optim.Adam(policy.parameters(), lr=1e-3)
     probe = next(training_batches(policy_datasets.train_root, 256, seed=1))
     with torch.no_grad():
@@ -76,25 +56,8 @@ def test_gcbc_fits_the_demos_actions(policy_datasets):
     assert after["gripper_accuracy"] > 0.95
 
 
-def privileged_batch(record, step: int, goal_images: np.ndarray) -> dict:
-    """One observation as lerobot-eval hands it over with --env.privileged=true."""
-    image = torch.from_numpy(record.frames[step]).permute(2, 0, 1).float().div(255.0).unsqueeze(0)
-    return {
-        "observation.images.top": image,
-        "observation.state": torch.from_numpy(np.asarray(record.states[step], dtype=np.float32)).unsqueeze(0),
-        "observation.subtask_index": torch.tensor([[float(min(record.stages[step], 2))]]),
-        "observation.goal_images": torch.from_numpy(goal_images).float().unsqueeze(0),
-        "task": [record.task],
-    }
-
-
-def record_goal_images(record) -> np.ndarray:
-    stages = np.asarray(record.stages)
-    return np.stack([record.frames[int(np.flatnonzero(stages > c)[0])] for c in range(3)])
-
-
 def test_save_and_load_give_identical_actions(policy_datasets, tmp_path):
-    policy = gcbc_policy(policy_datasets.train_root)
+    policy = baseline_policy("gcbc", policy_datasets.train_root)
     policy.save_pretrained(tmp_path / "gcbc")
     loaded = GcbcPolicy.from_pretrained(tmp_path / "gcbc")
     assert loaded.demos is None
@@ -109,7 +72,7 @@ def test_save_and_load_give_identical_actions(policy_datasets, tmp_path):
 
 
 def test_evaluation_without_the_privileged_option_says_how_to_get_it(policy_datasets):
-    policy = gcbc_policy(policy_datasets.train_root)
+    policy = baseline_policy("gcbc", policy_datasets.train_root)
     record = policy_datasets.oneshot_records[0]
     batch = privileged_batch(record, 0, record_goal_images(record))
     for key in ("observation.subtask_index", "observation.goal_images"):
@@ -123,7 +86,7 @@ def test_training_dataset_without_subtasks(policy_datasets, tmp_path):
     write_dataset(root, TRAIN_REPO, [Segment(r, r.task) for r in policy_datasets.train_records[:2]],
                   drop_keys=("subtask_index",))
     with pytest.raises(DatasetError, match="subtask_index.*lerobot-mila-collect"):
-        gcbc_policy(root)
+        baseline_policy("gcbc", root)
 
 
 def test_lerobot_train_and_eval_run_gcbc_end_to_end(policy_datasets, tmp_path):

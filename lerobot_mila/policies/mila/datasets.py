@@ -11,26 +11,13 @@ import numpy as np
 from lerobot_mila.primitives import SkillRepertoire
 from lerobot_mila.primitives.dmp import DMPConfig
 
-from lerobot_mila.policies.dataset_files import check_feature, describe, episode_tasks, read_columns
+from lerobot_mila.policies.dataset_files import check_feature, describe, episode_tasks, open_dataset_meta, read_columns
 
 from .episode_index import MilaDataError
 
 logger = logging.getLogger(__name__)
 
 MIN_SKILL_DEMOS = 3  # 1 fits the DMP, >= 2 fit the covariance
-
-
-def open_dataset_meta(repo_id: str, root: str | None, *, what: str, flag: str, download_videos: bool):
-    from lerobot.datasets.lerobot_dataset import LeRobotDataset
-
-    try:
-        return LeRobotDataset(repo_id, root=root, download_videos=download_videos).meta
-    except Exception as err:  # LeRobot raises several kinds; the user needs to know which dataset
-        where = f"root {root}" if root else "the hub (HF_ENDPOINT)"
-        raise MilaDataError(
-            f"could not open the {what} {repo_id!r} from {where}: {type(err).__name__}: {err}. "
-            f"Check {flag} (and its _root), or pull the dataset first"
-        ) from err
 
 
 def empty_repertoire(config) -> SkillRepertoire:

@@ -19,11 +19,11 @@ from torch.func import functional_call
 
 from lerobot.policies.pretrained import PreTrainedPolicy
 
-from lerobot_mila.policies.dataset_files import check_feature
+from lerobot_mila.policies.dataset_files import check_feature, open_dataset_meta
 from lerobot_mila.policies.encoder import resize_images
 
 from .configuration_mila import MilaConfig, MilaNoWeightConfig
-from .datasets import empty_repertoire, fit_repertoire, open_dataset_meta
+from .datasets import empty_repertoire, fit_repertoire
 from .episode_index import EpisodeIndex
 from .high_level import HighLevelPolicy
 from .meta_learning import adapt, demo_loss, goal_errors
