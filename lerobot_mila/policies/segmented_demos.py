@@ -30,22 +30,32 @@ def goal_frame_indices(subtasks: np.ndarray) -> np.ndarray:
     return goals
 
 
+def check_subtask_column(meta, config, use: str) -> None:
+    """The camera, the state and the per-frame subtask a baseline trains on, or an error naming the fix."""
+    check_feature(meta, config.image_key, "camera", "--policy.image_key")
+    check_feature(meta, config.state_key, "robot state", "--policy.state_key")
+    if config.dataset_subtask_key not in meta.features:
+        raise DatasetError(
+            f"{describe(meta)} has no per-frame {config.dataset_subtask_key!r}, the segmentation --policy.type="
+            f"{config.type} {use}: record the demos with lerobot-mila-collect, which writes it, or name the column "
+            "with --policy.dataset_subtask_key"
+        )
+
+
+def first_frame_indices(meta) -> dict[int, int]:
+    """Per episode, the global `index` of its first frame (what LeRobot's batch calls `index`)."""
+    return {int(r["episode_index"]): int(r["dataset_from_index"]) for r in meta.episodes}
+
+
 class SegmentedDemos:
     """Per training frame (episode_index, global index): its subtask and its goal image."""
 
     def __init__(self, meta, config):
         self.description = describe(meta)
         key = config.dataset_subtask_key
-        check_feature(meta, config.image_key, "camera", "--policy.image_key")
-        check_feature(meta, config.state_key, "robot state", "--policy.state_key")
-        if key not in meta.features:
-            raise DatasetError(
-                f"{self.description} has no per-frame {key!r}, the segmentation the baseline "
-                f"--policy.type={config.type} trains on: record the demos with lerobot-mila-collect, which writes it, "
-                "or name the column with --policy.dataset_subtask_key"
-            )
+        check_subtask_column(meta, config, "trains on")
         columns = read_columns(meta, [key])
-        self.first_index = {int(r["episode_index"]): int(r["dataset_from_index"]) for r in meta.episodes}
+        self.first_index = first_frame_indices(meta)
         self.subtasks: dict[int, np.ndarray] = {}
         self._goal_slot: dict[int, np.ndarray] = {}
         self._goal_frames: dict[int, torch.Tensor] = {}

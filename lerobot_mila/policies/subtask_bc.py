@@ -22,6 +22,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from lerobot.configs import FeatureType, NormalizationMode, PreTrainedConfig
+from lerobot.policies.pretrained import PreTrainedPolicy
 
 from lerobot_mila.policies.encoder import make_encoder, resize_images
 from lerobot_mila.policies.presets import PluginTrainingPresets, identity_normalization
@@ -156,3 +157,32 @@ def active_subtasks(batch: dict, config: SubtaskBCConfig) -> torch.Tensor:
     if subtask.min() < 0 or subtask.max() >= config.n_subtasks:
         raise ValueError(f"{config.subtask_key} holds {subtask.tolist()}, outside 0..{config.n_subtasks - 1}")
     return subtask
+
+
+class SubtaskBCPolicy(PreTrainedPolicy):
+    """What GcbcPolicy and MamlPolicy share: the config check, the network, LeRobot's chunk call."""
+
+    config_class = SubtaskBCConfig  # LeRobot requires both on every subclass; each baseline sets its own
+    name = "subtask_bc"
+    goal_conditioned: bool
+
+    def __init__(self, config: SubtaskBCConfig):
+        if not isinstance(config, self.config_class):
+            raise ValueError(f"{type(self).__name__} needs a {self.config_class.__name__}, got one of policy type "
+                             f"{getattr(config, 'type', type(config).__name__)!r}: use --policy.type={self.name}")
+        super().__init__(config)
+        if config.torch_threads > 0:
+            torch.set_num_threads(config.torch_threads)
+        config.validate_features()
+        self.config = config
+        self.net = SubtaskActionNet(config, goal_conditioned=self.goal_conditioned)
+
+    def get_optim_params(self) -> dict:
+        return self.net.parameters()
+
+    def ee_positions(self, state: torch.Tensor) -> torch.Tensor:
+        return state[:, list(self.config.ee_position_indices)].float()
+
+    @torch.no_grad()
+    def predict_action_chunk(self, batch: dict[str, torch.Tensor], **kwargs) -> torch.Tensor:
+        return self.select_action(batch).unsqueeze(1)

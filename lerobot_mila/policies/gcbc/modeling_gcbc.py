@@ -6,39 +6,24 @@ from __future__ import annotations
 import torch
 from torch import Tensor
 
-from lerobot.policies.pretrained import PreTrainedPolicy
-
 from lerobot_mila.policies.segmented_demos import SegmentedDemos
-from lerobot_mila.policies.subtask_bc import SubtaskActionNet, action_loss, actions_from_output, active_subtasks
+from lerobot_mila.policies.subtask_bc import SubtaskBCPolicy, action_loss, actions_from_output, active_subtasks
 
 from .configuration_gcbc import GcbcConfig
 
 
-class GcbcPolicy(PreTrainedPolicy):
+class GcbcPolicy(SubtaskBCPolicy):
     config_class = GcbcConfig
     name = "gcbc"
+    goal_conditioned = True
 
     def __init__(self, config: GcbcConfig, dataset_stats=None, dataset_meta=None, **kwargs):
-        if not isinstance(config, GcbcConfig):
-            raise ValueError(f"{type(self).__name__} needs a GCBC config, got one of policy type "
-                             f"{getattr(config, 'type', type(config).__name__)!r}")
         super().__init__(config)
-        if config.torch_threads > 0:
-            torch.set_num_threads(config.torch_threads)
-        config.validate_features()
-        self.config = config
-        self.net = SubtaskActionNet(config, goal_conditioned=True)
         # Created for training (lerobot-train passes the metadata): index the subtasks and goal frames.
         self.demos = SegmentedDemos(dataset_meta, config) if dataset_meta is not None else None
 
-    def get_optim_params(self) -> dict:
-        return self.net.parameters()
-
     def reset(self):
         pass  # no state between steps: every action is read from the current observation
-
-    def _ee(self, state: Tensor) -> Tensor:
-        return state[:, list(self.config.ee_position_indices)].float()
 
     def forward(self, batch: dict[str, Tensor], reduction: str = "mean") -> tuple[Tensor, dict]:
         if self.demos is None:
@@ -51,14 +36,10 @@ class GcbcPolicy(PreTrainedPolicy):
         subtask, goal_image = self.demos.lookup(batch["episode_index"], batch["index"])
         state = batch[config.state_key].float()
         output = self.net(batch[config.image_key], state, subtask.to(state.device), goal_image.to(state.device))
-        per_example, metrics = action_loss(output, batch["action"].float(), self._ee(state), config.action_scale_m)
+        per_example, metrics = action_loss(output, batch["action"].float(), self.ee_positions(state), config.action_scale_m)
         if reduction == "none":
             return per_example, metrics
         return per_example.mean(), metrics
-
-    @torch.no_grad()
-    def predict_action_chunk(self, batch: dict[str, Tensor], **kwargs) -> Tensor:
-        return self.select_action(batch).unsqueeze(1)
 
     @torch.no_grad()
     def select_action(self, batch: dict[str, Tensor], **kwargs) -> Tensor:
@@ -75,4 +56,4 @@ class GcbcPolicy(PreTrainedPolicy):
         goals = goals.view(-1, *goals.shape[-4:])
         goal_image = goals[torch.arange(goals.shape[0]), subtask].permute(0, 3, 1, 2) / 255.0
         output = self.net(image, state, subtask, goal_image.to(image.device))
-        return actions_from_output(output, self._ee(state), config.action_scale_m)
+        return actions_from_output(output, self.ee_positions(state), config.action_scale_m)

@@ -11,11 +11,9 @@ import torch
 from torch import Tensor
 from torch.func import functional_call
 
-from lerobot.policies.pretrained import PreTrainedPolicy
-
 from lerobot_mila.policies.dataset_files import DatasetError, open_dataset_meta
 from lerobot_mila.policies.inner_loop import Params, gradient_steps
-from lerobot_mila.policies.subtask_bc import SubtaskActionNet, action_loss, actions_from_output, active_subtasks
+from lerobot_mila.policies.subtask_bc import SubtaskBCPolicy, action_loss, actions_from_output, active_subtasks
 
 from .configuration_maml import MamlConfig
 from .segment_index import SegmentIndex
@@ -23,28 +21,19 @@ from .segment_index import SegmentIndex
 logger = logging.getLogger(__name__)
 
 
-class MamlPolicy(PreTrainedPolicy):
+class MamlPolicy(SubtaskBCPolicy):
     config_class = MamlConfig
     name = "maml"
+    goal_conditioned = False
 
     def __init__(self, config: MamlConfig, dataset_stats=None, dataset_meta=None, **kwargs):
-        if not isinstance(config, MamlConfig):
-            raise ValueError(f"{type(self).__name__} needs a MAML config, got one of policy type "
-                             f"{getattr(config, 'type', type(config).__name__)!r}")
         super().__init__(config)
-        if config.torch_threads > 0:
-            torch.set_num_threads(config.torch_threads)
-        config.validate_features()
-        self.config = config
-        self.net = SubtaskActionNet(config, goal_conditioned=False)
+        # Created for training (lerobot-train passes the metadata): index the demos' segments.
         self.segments = SegmentIndex(dataset_meta, config) if dataset_meta is not None else None
         self._rng = np.random.default_rng(config.pairing_seed)
         self._adapted: dict[str, list[Params]] = {}
         self._adaptation_index: SegmentIndex | None = None
         self._warned_tasks: set[str] = set()
-
-    def get_optim_params(self) -> dict:
-        return self.net.parameters()
 
     def reset(self):
         pass  # the adapted parameters stay cached per task; nothing else lives between steps
@@ -62,7 +51,7 @@ class MamlPolicy(PreTrainedPolicy):
         state = segment["state"]
         subtasks = torch.full((state.shape[0],), subtask, dtype=torch.long)
         output = functional_call(self.net, params, (segment["image"], state, subtasks))
-        ee = state[:, list(self.config.ee_position_indices)]
+        ee = self.ee_positions(state)
         per_frame, metrics = action_loss(output, segment["action"], ee, self.config.action_scale_m)
         return per_frame.mean(), metrics
 
@@ -109,10 +98,6 @@ class MamlPolicy(PreTrainedPolicy):
     # ------------------------------------------------------------------ acting
 
     @torch.no_grad()
-    def predict_action_chunk(self, batch: dict[str, Tensor], **kwargs) -> Tensor:
-        return self.select_action(batch).unsqueeze(1)
-
-    @torch.no_grad()
     def select_action(self, batch: dict[str, Tensor], **kwargs) -> Tensor:
         config = self.config
         subtask = active_subtasks(batch, config)
@@ -128,8 +113,7 @@ class MamlPolicy(PreTrainedPolicy):
             adapted = self.params_for_task(str(tasks[row]))
             params = self._params() if adapted is None else adapted[c]
             output = functional_call(self.net, params, (image[row : row + 1], state[row : row + 1], subtask[row : row + 1]))
-            ee = state[row : row + 1, list(config.ee_position_indices)]
-            actions.append(actions_from_output(output, ee, config.action_scale_m))
+            actions.append(actions_from_output(output, self.ee_positions(state[row : row + 1]), config.action_scale_m))
         return torch.cat(actions)
 
     # ------------------------------------------------------------------ one-shot adaptation

@@ -12,25 +12,19 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from lerobot_mila.policies.dataset_files import DatasetError, check_feature, describe, episode_tasks, read_columns
+from lerobot_mila.policies.dataset_files import DatasetError, describe, episode_tasks, read_columns
 from lerobot_mila.policies.frame_cache import cached_frames
+from lerobot_mila.policies.segmented_demos import check_subtask_column, first_frame_indices
 
 
 class SegmentIndex:
     def __init__(self, meta, config, *, require_pairs: bool = True):
         self.description = describe(meta)
         key = config.dataset_subtask_key
-        check_feature(meta, config.image_key, "camera", "--policy.image_key")
-        check_feature(meta, config.state_key, "robot state", "--policy.state_key")
-        if key not in meta.features:
-            raise DatasetError(
-                f"{self.description} has no per-frame {key!r}, the segmentation --policy.type={config.type} adapts "
-                "on: record the demos with lerobot-mila-collect, which writes it, or name the column with "
-                "--policy.dataset_subtask_key"
-            )
+        check_subtask_column(meta, config, "adapts on")
         columns = read_columns(meta, ["action", config.state_key, key])
         tasks = episode_tasks(meta)
-        self.first_index = {int(r["episode_index"]): int(r["dataset_from_index"]) for r in meta.episodes}
+        self.first_index = first_frame_indices(meta)
         self.states, self.actions, self.subtasks, self.tasks, self.spans = {}, {}, {}, {}, {}
         offset = 0
         for episode in sorted(columns):
