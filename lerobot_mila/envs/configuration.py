@@ -27,6 +27,8 @@ class MilaPandaEnvConfig(EnvConfig):
     privileged: add observation.subtask_index and observation.goal_images, the active subtask and
     the demonstrator's goal image of each subtask of this episode (envs/privileged.py), which the
     baselines gcbc and maml need at evaluation. MiLa never uses them.
+    episode_log: a .jsonl file; each finished episode appends its seed, object, success,
+    misplacement, stages reached and the hand path's mean squared jerk (envs/episode_log.py).
     """
 
     task: str | None = "clean"
@@ -42,6 +44,7 @@ class MilaPandaEnvConfig(EnvConfig):
     perturbation_displacement_min_m: float = 0.05
     perturbation_displacement_max_m: float = 0.15
     privileged: bool = False
+    episode_log: str | None = None
     features: dict[str, PolicyFeature] = field(
         default_factory=lambda: {
             ACTION: PolicyFeature(type=FeatureType.ACTION, shape=(4,)),
@@ -88,6 +91,7 @@ class MilaPandaEnvConfig(EnvConfig):
             "episode_length": self.episode_length,
             "max_episode_steps": self.episode_length,
             "privileged": self.privileged,
+            "episode_log": self.episode_log,
             "occlusion": {
                 "rate_per_min": self.occlusion_rate_per_min,
                 "coverage": (self.occlusion_coverage_min, self.occlusion_coverage_max),

@@ -11,7 +11,8 @@ AGENT_POS_NAMES: the 7 arm joint positions (rad), the gripper closure in [0, 1] 
 1 closed, measured on the finger driver joint, same convention as the command), and the
 end-effector position x, y, z (m). With ``privileged=True`` (``--env.privileged=true``) also
 ``subtask_index`` and ``goal_images``, the signals the paper gave its baselines (envs/privileged.py;
-MiLa never asks for them).
+MiLa never asks for them). With ``episode_log=<file.jsonl>`` each finished episode appends a
+line of what lerobot-eval does not keep (envs/episode_log.py).
 """
 
 from __future__ import annotations
@@ -32,6 +33,7 @@ from lerobot_mila.envs.disturbances import (
     PerturbationConfig,
     PerturbationSchedule,
 )
+from lerobot_mila.envs.episode_log import EpisodeLog
 from lerobot_mila.envs.layout import Layout, sample_layout
 from lerobot_mila.envs.objects import ObjectSpec, load_object_set
 from lerobot_mila.envs.privileged import SubtaskGoals
@@ -71,6 +73,7 @@ class MilaPandaEnv(gym.Env):
         perturbation: PerturbationConfig | dict | None = None,
         msaa_samples: int = 0,
         privileged: bool = False,
+        episode_log: str | None = None,
     ):
         if task not in VARIANTS:
             raise ValueError(f"unknown task variant {task!r}: choose one of {VARIANTS}")
@@ -91,6 +94,7 @@ class MilaPandaEnv(gym.Env):
         self.occluded = "occlusion" in task
         self.perturbed = "perturbation" in task
         self.privileged = bool(privileged)
+        self._episode_log = EpisodeLog(episode_log, 1.0 / CONTROL_HZ) if episode_log else None
         self.render_each_step = True
         """False: step() leaves the camera alone and render() draws on demand (the privileged
         twin keeps only a few frames of its episode)."""
@@ -219,6 +223,8 @@ class MilaPandaEnv(gym.Env):
         self._frame = self._render_top()
         if self._subtask_goals is not None:
             self._subtask_goals.demonstrate(self)
+        if self._episode_log is not None:
+            self._episode_log.begin(seed, self.object.name, self.ee_pos)
         return self._observation(), self._info()
 
     def step(self, action):
@@ -240,12 +246,17 @@ class MilaPandaEnv(gym.Env):
             self._failure = f"simulation became unstable (non-finite state) at step {self._steps}"
             self._state.success = False
             info = self._info()
+            if self._episode_log is not None:
+                self._episode_log.step(self._last_obs["agent_pos"][8:11], info)  # the state is lost; its last record
             return self._last_obs, 0.0, True, False, info
         self._update_task()
         self._frame = self._render_top() if self.render_each_step else None
         obs = self._observation()
         success = self._state.success
-        return obs, float(success), success, False, self._info()
+        info = self._info()
+        if self._episode_log is not None:
+            self._episode_log.step(self.ee_pos, info)
+        return obs, float(success), success, False, info
 
     def render(self) -> np.ndarray:
         """The top camera frame of the current step, the one the policy sees."""
@@ -254,6 +265,8 @@ class MilaPandaEnv(gym.Env):
         return self._frame
 
     def close(self) -> None:
+        if getattr(self, "_episode_log", None) is not None:
+            self._episode_log.end()
         if getattr(self, "_subtask_goals", None) is not None:
             self._subtask_goals.close()
         if getattr(self, "_finalizer", None) is not None:

@@ -4,6 +4,7 @@ demonstrator's goal image of each subtask, for the baselines only."""
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from lerobot.envs.factory import make_env
 from lerobot.envs.utils import preprocess_observation
 
@@ -82,3 +83,26 @@ def test_lerobot_passes_the_privileged_keys_to_the_policy():
         assert batch["observation.images.top"].shape == (2, 3, SIZE, SIZE)
     finally:
         vec.close()
+
+
+def test_the_episode_log_keeps_what_lerobot_eval_does_not(tmp_path):
+    from lerobot_mila.envs.episode_log import mean_squared_jerk, read_episode_log
+
+    log = tmp_path / "episodes.jsonl"
+    env = MilaPandaEnv(task="clean", object_set="train", image_height=SIZE, image_width=SIZE, episode_log=str(log))
+    try:
+        record = run_expert_episode(env, seed=3)
+        env.reset(seed=4)  # ends the logged episode; the new one has no step yet
+        env.step(np.array([0.4, 0.0, 0.2, 0.0], dtype=np.float32))
+    finally:
+        env.close()
+    first, second = read_episode_log(log)
+    assert first["seed"] == 3 and first["object"] == record.object_name and first["steps"] == len(record)
+    assert first["success"] and not first["misplaced"] and first["final_stage"] == first["furthest_stage"] == 3
+    # The same path as the observations (float32 there, float64 in the log).
+    assert first["mean_squared_jerk"] == pytest.approx(mean_squared_jerk(record.ee_path, 0.1), rel=1e-5)
+    assert second["seed"] == 4 and second["steps"] == 1 and not second["success"]
+    # A constant-acceleration path has no jerk; a cubic's is constant.
+    t = np.arange(10)[:, None] * 0.1 * np.ones((1, 3))
+    assert mean_squared_jerk(0.5 * t**2, 0.1) < 1e-9
+    assert abs(mean_squared_jerk(t**3, 0.1) - 3 * 36.0) < 1e-6
