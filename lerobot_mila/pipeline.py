@@ -161,9 +161,41 @@ def checkpoint_path(train_dir: Path) -> Path:
     return Path(train_dir) / "checkpoints" / "last" / "pretrained_model"
 
 
+MILA_TYPES = ("mila", "mila_noweight")
+FRAME_CACHE_TYPES = (*MILA_TYPES, "maml")  # read frames of other episodes from a memory-mapped cache
+ADAPTING_TYPES = (*MILA_TYPES, "maml")  # adapt on the one-shot demos at evaluation
+PRIVILEGED_TYPES = ("gcbc", "maml")  # need the env's privileged option at evaluation
+PLUGIN_TYPES = (*MILA_TYPES, "gcbc", "maml")  # resize images to --policy.image_size themselves
+
+
+def policy_train_args(policy_type: str, datasets: Datasets, cache_dir: Path, image_size: int) -> list[str]:
+    """The lerobot-train flags a policy type needs beyond the dataset."""
+    args = [f"--policy.type={policy_type}", "--policy.device=cpu", "--policy.push_to_hub=false"]
+    if policy_type in MILA_TYPES:
+        args += [f"--policy.skills_repo_id={datasets.skills.repo_id}", f"--policy.skills_root={datasets.skills.root}"]
+    if policy_type in PLUGIN_TYPES:
+        args.append(f"--policy.image_size={image_size}")
+    if policy_type in FRAME_CACHE_TYPES:
+        args.append(f"--policy.frame_cache_dir={cache_dir}")
+    return args
+
+
+def policy_eval_args(policy_type: str, datasets: Datasets, cache_dir: Path) -> list[str]:
+    """The lerobot-eval flags a policy type needs beyond the env (adaptation, privileged signals)."""
+    args = []
+    if policy_type in ADAPTING_TYPES:
+        args += [f"--policy.adaptation_repo_id={datasets.one_shot.repo_id}",
+                 f"--policy.adaptation_root={datasets.one_shot.root}", f"--policy.frame_cache_dir={cache_dir}"]
+    if policy_type in PRIVILEGED_TYPES:
+        args.append("--env.privileged=true")
+    return args
+
+
 def train(train_dir: Path, datasets: Datasets, *, steps: int, batch_size: int = 8, image_size: int = 64,
-          num_workers: int = 0, log_freq: int | None = None, extra: Sequence[str] = ()) -> Path:
-    """lerobot-train --policy.type=mila on the meta set (skills for the repertoire); the checkpoint.
+          num_workers: int = 0, log_freq: int | None = None, extra: Sequence[str] = (), policy_type: str = "mila",
+          seed: int = 1000, progress_position: int | None = None) -> Path:
+    """lerobot-train --policy.type=<policy_type> on the meta set (MiLa: the skills dataset fits
+    its repertoire); the checkpoint. LeRobot's default --seed (1000) unless given.
 
     Skipped when the checkpoint exists. An unfinished run (output folder without it) is replaced.
     """
@@ -184,16 +216,13 @@ def train(train_dir: Path, datasets: Datasets, *, steps: int, batch_size: int = 
         shutil.rmtree(train_dir)  # lerobot-train refuses an existing output_dir without --resume
     log_freq = log_freq or max(1, min(50, steps // 20))
     command = [
-        str(BIN / "lerobot-train"), "--policy.type=mila",
-        f"--dataset.repo_id={datasets.meta.repo_id}", f"--dataset.root={datasets.meta.root}",
-        f"--policy.skills_repo_id={datasets.skills.repo_id}", f"--policy.skills_root={datasets.skills.root}",
-        "--policy.device=cpu", "--policy.push_to_hub=false", f"--policy.image_size={image_size}",
-        f"--policy.frame_cache_dir={train_dir.parent / 'frame_cache'}",
+        str(BIN / "lerobot-train"), f"--dataset.repo_id={datasets.meta.repo_id}", f"--dataset.root={datasets.meta.root}",
+        *policy_train_args(policy_type, datasets, train_dir.parent / "frame_cache", image_size),
         f"--steps={steps}", f"--batch_size={batch_size}", "--env_eval_freq=0", f"--save_freq={steps}",
-        f"--log_freq={log_freq}", f"--num_workers={num_workers}", "--wandb.enable=false", f"--output_dir={train_dir}",
-        *extra,
+        f"--log_freq={log_freq}", f"--num_workers={num_workers}", "--wandb.enable=false", f"--seed={seed}",
+        f"--output_dir={train_dir}", *extra,
     ]
-    with tqdm(total=steps, desc="lerobot-train", unit="step") as bar:
+    with tqdm(total=steps, desc=f"lerobot-train {policy_type}", unit="step", position=progress_position) as bar:
         seconds = run_logged(command, train_dir.parent / "train.log", progress=bar, parse=parse_train_step)
     (train_dir / "pipeline_timing.json").write_text(json.dumps({"steps": steps, "batch_size": batch_size,
                                                                 "wall_s": seconds}))
@@ -202,8 +231,11 @@ def train(train_dir: Path, datasets: Datasets, *, steps: int, batch_size: int = 
 
 def evaluate(checkpoint: Path, eval_dir: Path, datasets: Datasets, *, variant: str, n_episodes: int,
              seed: int = 1000, object_set: str = "test", image_size: int = 64, episode_length: int = 300,
-             extra: Sequence[str] = ()) -> dict:
-    """lerobot-eval of `checkpoint` on `variant` with one-shot adaptation; :func:`eval_summary`.
+             extra: Sequence[str] = (), policy_type: str = "mila", episode_log: bool = False,
+             progress_position: int | None = None, label: str | None = None) -> dict:
+    """lerobot-eval of `checkpoint` on `variant`, with one-shot adaptation for the policies that
+    adapt and the env's privileged option for those that need it; :func:`eval_summary`. With
+    `episode_log` the env writes ``eval_dir/episodes.jsonl`` (lerobot_mila.envs.episode_log).
 
     Skipped when ``eval_dir/eval_info.json`` exists (an unfinished one is started again). LeRobot
     renders the first 10 episodes into ``eval_dir/videos`` (its fixed max_episodes_rendered).
@@ -220,14 +252,13 @@ def evaluate(checkpoint: Path, eval_dir: Path, datasets: Datasets, *, variant: s
             f"--env.object_set={object_set}", f"--eval.n_episodes={n_episodes}", "--eval.batch_size=1",
             f"--env.episode_length={episode_length}", f"--env.observation_height={image_size}",
             f"--env.observation_width={image_size}", "--policy.device=cpu", f"--seed={seed}",
-            f"--policy.adaptation_repo_id={datasets.one_shot.repo_id}",
-            f"--policy.adaptation_root={datasets.one_shot.root}",
-            f"--policy.frame_cache_dir={eval_dir.parent / 'frame_cache'}", f"--output_dir={eval_dir}",
+            *policy_eval_args(policy_type, datasets, eval_dir.parent / "frame_cache"), f"--output_dir={eval_dir}",
+            *([f"--env.episode_log={(eval_dir / 'episodes.jsonl').resolve()}"] if episode_log else []),
             *extra,
         ]
-        with tqdm(total=n_episodes, desc=f"lerobot-eval {variant}", unit="ep") as bar:
+        with tqdm(total=n_episodes, desc=f"lerobot-eval {label or variant}", unit="ep", position=progress_position) as bar:
             counter = _EpisodeCounter()
-            run_logged(command, eval_dir.parent / f"eval_{variant}.log", progress=bar, parse=counter)
+            run_logged(command, eval_dir.parent / f"{eval_dir.name}.log", progress=bar, parse=counter)
     else:
         print(f"  reusing {info_path}")
     return eval_summary(json.loads(info_path.read_text()), eval_dir, seed=seed)
