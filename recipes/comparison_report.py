@@ -129,6 +129,8 @@ def bar_chart(cells: list[dict], methods: dict, conditions: list[str], path: Pat
             misplaced.append(wrong)
         ax.bar(x, proper, width, color=colours(k), label=methods[key].label)
         ax.bar(x, misplaced, width, bottom=proper, color=colours(k), alpha=0.45, hatch="//")
+        for xi, total in zip(x, np.add(proper, misplaced), strict=True):
+            ax.text(xi, total + 1.0, f"{total:.0f}", ha="center", va="bottom", fontsize=7)
     ax.set_xticks(np.arange(len(conditions)), conditions)
     ax.set_ylabel("success on held-out objects (%)")
     ax.set_ylim(0, 100)
