@@ -61,7 +61,7 @@ def test_maml_meta_learns_the_demos_actions(policy_datasets):
         optimizer.step()
     after_loss, after = outer_on_probe()
     # Learned: the adapted network's loss on the other demo fell by more than half.
-    assert float(after_loss) < 0.5 * float(before_loss)
+    assert float(after_loss.detach()) < 0.5 * float(before_loss.detach())
     assert after["action_error_m"] < 0.02 < before["action_error_m"]
     # Every parameter is trained by the outer loss (the encoder through the second-order step).
     policy.zero_grad()
