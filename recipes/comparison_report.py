@@ -69,18 +69,21 @@ def markdown(cells: list[dict], trainings: dict, methods: dict, args) -> str:
     for condition in conditions:
         lines += ["", f"## {condition}", "",
                   "| method | success with misplacement | success with proper placing | overall | reach/grasp | "
-                  "place | push | mean squared jerk (m²/s⁶) |", "|---|---|---|---|---|---|---|---|"]
+                  "place | push | mean squared jerk (m²/s⁶): all / successful episodes |", "|---|---|---|---|---|---|---|---|"]
         for key in keys:
             c = at.get((key, condition))
             if c is None:
                 continue
             subtasks = c.get("subtasks", {})
-            jerk = c.get("mean_squared_jerk")
+            jerk = " / ".join("n/a" if c.get(k) is None else f"{c[k]:.1f}"
+                              for k in ("mean_squared_jerk", "mean_squared_jerk_successes"))
             lines.append(f"| {methods[key].label} | {_pc(c.get('with_misplacement'), c['episodes'])} | "
                          f"{_pc(c.get('proper_placing'), c['episodes'])} | {_pc(c['success'], c['episodes'])} | "
                          + " | ".join(_pc(subtasks.get(name), c["episodes"]) for name, _ in SUBTASKS)
-                         + f" | {'n/a' if jerk is None else f'{jerk:.1f}'} |")
-    lines += ["", "Paper (real robot, 20 trials): " + "; ".join(
+                         + f" | {jerk} |")
+    lines += ["", "Jerk: the mean of |d³p/dt³|² along the measured hand path at 10 Hz; under perturbation the pushes "
+              "on the arm dominate it, so compare it within a condition, and on successful episodes across methods.",
+              "", "Paper (real robot, 20 trials): " + "; ".join(
         f"{methods[k].label if k in methods else k} {a}% + {b}% = {a + b}%" for k, (a, b) in PAPER.items()), "",
         "## Training", ""]
     for key in keys:

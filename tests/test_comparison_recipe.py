@@ -45,7 +45,7 @@ def test_the_report_has_the_papers_table_per_condition_and_a_chart(tmp_path):
     trainings = {"mila": {"steps": 10, "batch_size": 8, "wall_s": 60.0}, "gcbc": {"given": True, "checkpoint": "x"}}
     text = comparison_report.markdown(cells, trainings, comparison.METHODS, args)
     assert "| MiLa | 50% | 50% | 70% |" in text  # overall per condition, then the paper's overall
-    assert "## occlusion" in text and "| GCBC | 0% | 50% | 50% | 100% | 50% | 50% | 10.0 |" in text
+    assert "## occlusion" in text and "| GCBC | 0% | 50% | 50% | 100% | 50% | 50% | 10.0 / 10.0 |" in text
     comparison_report.bar_chart(cells, comparison.METHODS, ["clean", "occlusion"], tmp_path / "c.png")
     assert (tmp_path / "c.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
