@@ -26,6 +26,20 @@ def resize_images(images: torch.Tensor, size: int) -> torch.Tensor:
     return F.interpolate(images, size=(size, size), mode="bilinear", antialias=True, align_corners=False)
 
 
+def random_shift(images: torch.Tensor, max_shift: int) -> torch.Tensor:
+    """(N, 3, S, S) -> the same size, each image moved by its own random whole-pixel offset of up
+    to `max_shift` in x and y, the border repeated (DrQ's pad-and-crop). Behaviour cloning from
+    a few hundred demos otherwise learns exact pixel positions; a shifted copy still shows the
+    object in the same place relative to the gripper and the basket, which is what the action
+    depends on. Uses torch's global generator, which lerobot-train seeds."""
+    if max_shift <= 0:
+        return images
+    size = images.shape[-1]
+    padded = F.pad(images, (max_shift,) * 4, mode="replicate")
+    offsets = torch.randint(0, 2 * max_shift + 1, (images.shape[0], 2)).tolist()
+    return torch.stack([padded[i, :, y : y + size, x : x + size] for i, (y, x) in enumerate(offsets)])
+
+
 class ImageEncoder(nn.Module):
     """(N, 3, S, S) in [0, 1] -> (N, embedding_dim). Stride-2 convolutions, then the last small
     feature map is flattened rather than averaged: the head has to say WHERE the object, the

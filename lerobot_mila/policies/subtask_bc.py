@@ -24,7 +24,7 @@ from torch import nn
 from lerobot.configs import FeatureType, NormalizationMode, PreTrainedConfig
 from lerobot.policies.pretrained import PreTrainedPolicy
 
-from lerobot_mila.policies.encoder import make_encoder, resize_images
+from lerobot_mila.policies.encoder import make_encoder, random_shift, resize_images
 from lerobot_mila.policies.presets import PluginTrainingPresets, identity_normalization
 
 
@@ -52,6 +52,16 @@ class SubtaskBCConfig(PluginTrainingPresets, PreTrainedConfig):
     hidden_dim: int = 128
     action_scale_m: float = 0.05
     """Unit of the predicted target offset from the hand (the demos' targets lead by 0-8 cm)."""
+    predict_segment_end: bool = False
+    """MIL's auxiliary output (Finn et al. 2017, their `learn_final_eept`): from the image alone,
+    predict where the hand will be when the active subtask ends, give the trunk that point relative
+    to the hand, and train the prediction on the demos' own subtask ends. Without a goal image,
+    this is what tells a per-step policy where the object is."""
+    segment_end_loss_weight: float = 1.0
+    """Weight of the subtask-end error (in units of action_scale_m, squared) against the action loss."""
+    augment_shift_px: int = 0
+    """While training, shift each image (current and goal) by up to this many pixels at random
+    (`encoder.random_shift`); 0 trains on the frames as recorded."""
 
     optimizer_lr: float = 1e-3
     optimizer_lr_end: float | None = 1e-4
@@ -70,6 +80,11 @@ class SubtaskBCConfig(PluginTrainingPresets, PreTrainedConfig):
             raise ValueError(f"--policy.n_subtasks must be >= 1, got {self.n_subtasks}")
         if self.image_size < 16:
             raise ValueError(f"--policy.image_size={self.image_size} is too small (>= 16)")
+        if not 0 <= self.augment_shift_px < self.image_size // 4:
+            raise ValueError(f"--policy.augment_shift_px must be in 0..{self.image_size // 4 - 1} (a quarter of "
+                             f"--policy.image_size={self.image_size}), got {self.augment_shift_px}")
+        if self.segment_end_loss_weight < 0:
+            raise ValueError(f"--policy.segment_end_loss_weight must be >= 0, got {self.segment_end_loss_weight}")
         if not self.action_scale_m > 0:
             raise ValueError(f"--policy.action_scale_m must be > 0 (metres), got {self.action_scale_m}")
         self.check_learning_rates()
@@ -91,17 +106,26 @@ class SubtaskBCConfig(PluginTrainingPresets, PreTrainedConfig):
         return int(self.input_features[self.state_key].shape[-1])
 
 
+END_UNIT_M = 0.1
+"""The subtask-end head's output unit: subtasks end up to a few decimetres from the hand."""
+
+
 class SubtaskActionNet(nn.Module):
-    """(image, state, subtask[, goal image]) -> (B, 4): target offset / action_scale_m, gripper logit."""
+    """(image, state, subtask[, goal image]) -> (B, 4): target offset / action_scale_m, gripper
+    logit; with `predict_segment_end`, (B, 7): the predicted subtask end xyz (m) appended."""
 
     def __init__(self, config: SubtaskBCConfig, goal_conditioned: bool):
         super().__init__()
         self.n_subtasks = config.n_subtasks
         self.image_size = config.image_size
         self.goal_conditioned = goal_conditioned
+        self.augment_shift_px = config.augment_shift_px
+        self.ee_indices = list(config.ee_position_indices)
+        self.action_scale_m = config.action_scale_m
+        self.end_heads = nn.Linear(config.embedding_dim, config.n_subtasks * 3) if config.predict_segment_end else None
         self.encoder = make_encoder("keypoints", list(config.encoder_channels), config.embedding_dim,
                                     config.image_size, config.encoder_keypoints)
-        inputs = config.embedding_dim * (2 if goal_conditioned else 1) + config.state_dim
+        inputs = config.embedding_dim * (2 if goal_conditioned else 1) + config.state_dim + (3 if config.predict_segment_end else 0)
         self.trunk = nn.Sequential(
             nn.Linear(inputs, config.hidden_dim), nn.ReLU(),
             nn.Linear(config.hidden_dim, config.hidden_dim), nn.ReLU(),
@@ -116,12 +140,21 @@ class SubtaskActionNet(nn.Module):
         if self.goal_conditioned:
             if goal_image is None:
                 raise ValueError("a goal-conditioned network needs the goal image of the active subtask")
-            both = self.encoder(torch.cat([images, resize_images(goal_image.float(), self.image_size)], dim=0))
-            features = torch.cat([both[:batch], both[batch:]], dim=-1)
-        else:
-            features = self.encoder(images)
-        hidden = self.trunk(torch.cat([features, state.float()], dim=-1))
-        return self.heads(hidden).view(batch, self.n_subtasks, 4)[torch.arange(batch), subtask.long()]
+            images = torch.cat([images, resize_images(goal_image.float(), self.image_size)], dim=0)
+        if self.training:
+            images = random_shift(images, self.augment_shift_px)
+        encoded = self.encoder(images)
+        features = torch.cat([encoded[:batch], encoded[batch:]], dim=-1) if self.goal_conditioned else encoded
+        rows, subtask, state = torch.arange(batch), subtask.long(), state.float()
+        if self.end_heads is None:
+            hidden = self.trunk(torch.cat([features, state], dim=-1))
+            return self.heads(hidden).view(batch, self.n_subtasks, 4)[rows, subtask]
+        # From the current image only (as MIL's), which shows both the hand and what it goes to, as
+        # an offset from the hand: an untrained head then points at the hand, not at the origin.
+        offset = self.end_heads(encoded[:batch]).view(batch, self.n_subtasks, 3)[rows, subtask] * END_UNIT_M
+        end = state[:, self.ee_indices] + offset
+        hidden = self.trunk(torch.cat([features, state, offset / self.action_scale_m], dim=-1))
+        return torch.cat([self.heads(hidden).view(batch, self.n_subtasks, 4)[rows, subtask], end], dim=-1)
 
 
 def action_loss(output: torch.Tensor, action: torch.Tensor, ee: torch.Tensor, scale: float) -> tuple[torch.Tensor, dict]:
@@ -140,9 +173,15 @@ def action_loss(output: torch.Tensor, action: torch.Tensor, ee: torch.Tensor, sc
     return per_example, metrics
 
 
+def segment_end_loss(output: torch.Tensor, end: torch.Tensor, scale: float) -> tuple[torch.Tensor, dict]:
+    """Squared error of the predicted subtask end (output[:, 4:7], m) in units of `scale`."""
+    per_example = ((output[:, 4:7] - end) / scale).pow(2).sum(-1)
+    return per_example, {"segment_end_error_m": float((output[:, 4:7] - end).detach().norm(dim=-1).mean())}
+
+
 def actions_from_output(output: torch.Tensor, ee: torch.Tensor, scale: float) -> torch.Tensor:
     """The env's action: absolute target xyz and a closed (1) or open (0) gripper."""
-    return torch.cat([ee + output[:, :3] * scale, (output[:, 3:] > 0).float()], dim=-1)
+    return torch.cat([ee + output[:, :3] * scale, (output[:, 3:4] > 0).float()], dim=-1)
 
 
 def active_subtasks(batch: dict, config: SubtaskBCConfig) -> torch.Tensor:

@@ -28,6 +28,10 @@ def test_the_baselines_are_registered_beside_mila():
         ("maml", dict(inner_lr=0.0), "--policy.inner_lr"),
         ("maml", dict(inner_steps=-1), "--policy.inner_steps"),
         ("maml", dict(image_size=8), "--policy.image_size"),
+        ("gcbc", dict(augment_shift_px=16), "--policy.augment_shift_px"),
+        ("maml", dict(augment_shift_px=-1), "--policy.augment_shift_px"),
+        ("gcbc", dict(predict_segment_end=True), "--policy.predict_segment_end"),
+        ("maml", dict(segment_end_loss_weight=-1.0), "--policy.segment_end_loss_weight"),
     ],
 )
 def test_bad_values_name_their_flag(policy_type, values, flag):

@@ -30,6 +30,13 @@ def test_a_segment_holds_the_frames_of_its_subtask(policy_datasets):
     assert policy.segments.locate(2, policy.segments.first_index[2] + int(where[0])) == (2, 1)
     drawn = policy.segments.segment(2, 1, frames=5, rng=np.random.default_rng(0))
     assert drawn["action"].shape == (5, 4)
+    # Where each frame's subtask ends: the hand at the first frame of the next subtask, and for
+    # the last subtask at the demo's last recorded frame.
+    states = np.stack(record.states)
+    next_first = int(np.flatnonzero(skills == 2)[0])
+    torch.testing.assert_close(segment["end"], torch.from_numpy(np.tile(states[next_first, 8:11], (len(where), 1))))
+    last = policy.segments.segment(2, 2)
+    torch.testing.assert_close(last["end"][0], torch.from_numpy(states[len(skills) - 1, 8:11]))
 
 
 def test_one_inner_step_lowers_the_segment_loss(policy_datasets):
@@ -67,6 +74,30 @@ def test_maml_meta_learns_the_demos_actions(policy_datasets):
     policy.zero_grad()
     policy.forward(probe)[0].backward()
     assert all(p.grad is not None and p.grad.abs().sum() > 0 for p in policy.parameters())
+
+
+def test_the_segment_end_head_learns_where_each_subtask_ends(policy_datasets):
+    """MIL's auxiliary output: trained with the actions, it learns the hand's position at the end
+    of the active subtask from the image, and the actions stay the env's 4 numbers."""
+    policy = baseline_policy("maml", policy_datasets.train_root, predict_segment_end=True)
+    optimizer = torch.optim.Adam(policy.parameters(), lr=1e-3)
+    probe = next(training_batches(policy_datasets.train_root, 32, seed=1))
+
+    def end_error_on_probe():
+        policy._rng = np.random.default_rng(5)
+        return policy.forward(probe)[1]["segment_end_error_m"]
+
+    before = end_error_on_probe()
+    for _, batch in zip(range(150), training_batches(policy_datasets.train_root, 8), strict=False):
+        loss, _ = policy.forward(batch)
+        optimizer.zero_grad()
+        loss.backward()
+        optimizer.step()
+    after = end_error_on_probe()
+    assert before > 0.08 and after < 0.5 * before, (before, after)
+    record = policy_datasets.oneshot_records[0]
+    action = policy.eval().select_action(privileged_batch(record, 0, record_goal_images(record)))
+    assert action.shape == (1, 4) and set(action[:, 3].tolist()) <= {0.0, 1.0}
 
 
 def test_adaptation_is_cached_per_task_and_changes_the_actions(policy_datasets, tmp_path, caplog):

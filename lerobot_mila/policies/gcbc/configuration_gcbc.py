@@ -23,3 +23,9 @@ class GcbcConfig(SubtaskBCConfig):
 
     goal_images_key: str = "observation.goal_images"
     """(B, n_subtasks, H, W, 3) at evaluation, from the env's privileged option."""
+
+    def __post_init__(self):
+        super().__post_init__()
+        if self.predict_segment_end:
+            raise ValueError("--policy.predict_segment_end is MAML's auxiliary output; GCBC reads where the subtask "
+                             "ends from its goal image: leave it false")

@@ -13,7 +13,13 @@ from torch.func import functional_call
 
 from lerobot_mila.policies.dataset_files import DatasetError, open_dataset_meta
 from lerobot_mila.policies.inner_loop import Params, gradient_steps
-from lerobot_mila.policies.subtask_bc import SubtaskBCPolicy, action_loss, actions_from_output, active_subtasks
+from lerobot_mila.policies.subtask_bc import (
+    SubtaskBCPolicy,
+    action_loss,
+    actions_from_output,
+    active_subtasks,
+    segment_end_loss,
+)
 
 from .configuration_maml import MamlConfig
 from .segment_index import SegmentIndex
@@ -53,6 +59,10 @@ class MamlPolicy(SubtaskBCPolicy):
         output = functional_call(self.net, params, (segment["image"], state, subtasks))
         ee = self.ee_positions(state)
         per_frame, metrics = action_loss(output, segment["action"], ee, self.config.action_scale_m)
+        if self.config.predict_segment_end:
+            end_loss, end_metrics = segment_end_loss(output, segment["end"], self.config.action_scale_m)
+            per_frame = per_frame + self.config.segment_end_loss_weight * end_loss
+            metrics.update(end_metrics)
         return per_frame.mean(), metrics
 
     def adapt(self, params: Params, segment: dict[str, Tensor], subtask: int, steps: int,
@@ -69,7 +79,7 @@ class MamlPolicy(SubtaskBCPolicy):
                 raise KeyError(f"MAML's forward reads {key!r} from the batch (LeRobot's training batch has it)")
         config = self.config
         theta = self._params()
-        outer, inner_before, errors, accuracy = [], [], [], []
+        outer, inner_before, errors, accuracy, end_errors = [], [], [], [], []
         # Each sampled frame is one meta-example: its subtask's segment of another demo of the
         # task is the inner step's data, the same segment of its own demo the outer loss's.
         for episode, index in zip(batch["episode_index"].reshape(-1).tolist(), batch["index"].reshape(-1).tolist(),
@@ -84,6 +94,7 @@ class MamlPolicy(SubtaskBCPolicy):
             inner_before.extend(losses[:1])
             errors.append(metrics["action_error_m"])
             accuracy.append(metrics["gripper_accuracy"])
+            end_errors.append(metrics.get("segment_end_error_m", float("nan")))
         per_example = torch.stack(outer)
         metrics = {
             "outer_loss": float(per_example.detach().mean()),
@@ -91,6 +102,8 @@ class MamlPolicy(SubtaskBCPolicy):
             "action_error_m": float(np.mean(errors)),
             "gripper_accuracy": float(np.mean(accuracy)),
         }
+        if config.predict_segment_end:
+            metrics["segment_end_error_m"] = float(np.mean(end_errors))
         if reduction == "none":
             return per_example, metrics
         return per_example.mean(), metrics

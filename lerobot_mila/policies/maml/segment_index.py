@@ -14,7 +14,7 @@ import torch
 
 from lerobot_mila.policies.dataset_files import DatasetError, describe, episode_tasks, read_columns
 from lerobot_mila.policies.frame_cache import cached_frames
-from lerobot_mila.policies.segmented_demos import check_subtask_column, first_frame_indices
+from lerobot_mila.policies.segmented_demos import check_subtask_column, first_frame_indices, goal_frame_indices
 
 
 class SegmentIndex:
@@ -25,7 +25,7 @@ class SegmentIndex:
         columns = read_columns(meta, ["action", config.state_key, key])
         tasks = episode_tasks(meta)
         self.first_index = first_frame_indices(meta)
-        self.states, self.actions, self.subtasks, self.tasks, self.spans = {}, {}, {}, {}, {}
+        self.states, self.actions, self.subtasks, self.tasks, self.spans, self.ends = {}, {}, {}, {}, {}, {}
         offset = 0
         for episode in sorted(columns):
             subtasks = columns[episode][key].reshape(-1).round().astype(np.int64)
@@ -38,6 +38,8 @@ class SegmentIndex:
                 )
             self.states[episode] = torch.from_numpy(columns[episode][config.state_key])
             self.actions[episode] = torch.from_numpy(columns[episode]["action"])
+            # Per frame, the hand's position where its subtask ends (the same moment as GCBC's goal image).
+            self.ends[episode] = self.states[episode][goal_frame_indices(subtasks)][:, list(config.ee_position_indices)]
             self.subtasks[episode] = subtasks
             self.tasks[episode] = tasks.get(episode, "")
             self.spans[episode] = (offset, len(subtasks))
@@ -71,14 +73,16 @@ class SegmentIndex:
     def segment(self, episode: int, subtask: int, frames: int | None = None,
                 rng: np.random.Generator | None = None) -> dict[str, torch.Tensor]:
         """Frames of `episode` in `subtask`: `frames` of them drawn without replacement (all if
-        None or fewer): image (K, 3, S, S) in [0, 1], state (K, D), action (K, 4)."""
+        None or fewer): image (K, 3, S, S) in [0, 1], state (K, D), action (K, 4), end (K, 3): the
+        hand's position at the end of the subtask."""
         where = np.flatnonzero(self.subtasks[episode] == subtask)
         if frames is not None and len(where) > frames:
             where = np.sort(rng.choice(where, size=frames, replace=False))
         offset, _ = self.spans[episode]
         image = torch.from_numpy(np.asarray(self.frames[offset + where])).float().div_(255.0)
         picked = torch.from_numpy(where)
-        return {"image": image, "state": self.states[episode][picked], "action": self.actions[episode][picked]}
+        return {"image": image, "state": self.states[episode][picked], "action": self.actions[episode][picked],
+                "end": self.ends[episode][picked].float()}
 
     def episodes_of_task(self, task: str) -> list[int]:
         return list(self.by_task.get(task, []))
