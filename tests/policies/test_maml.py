@@ -30,6 +30,10 @@ def test_a_segment_holds_the_frames_of_its_subtask(policy_datasets):
     assert policy.segments.locate(2, policy.segments.first_index[2] + int(where[0])) == (2, 1)
     drawn = policy.segments.segment(2, 1, frames=5, rng=np.random.default_rng(0))
     assert drawn["action"].shape == (5, 4)
+    for seed in range(5):  # with_first: the subtask's first frame is always among those drawn
+        first = policy.segments.segment(2, 1, frames=5, rng=np.random.default_rng(seed), with_first=True)
+        torch.testing.assert_close(first["state"][0], torch.from_numpy(np.stack(record.states)[where[0]]))
+        assert len(set(map(tuple, first["state"].tolist()))) == 5
     # Where each frame's subtask ends: the hand at the first frame of the next subtask, and for
     # the last subtask at the demo's last recorded frame.
     states = np.stack(record.states)

@@ -37,6 +37,10 @@ class MamlConfig(SubtaskBCConfig):
     image encoder too)."""
     frames_per_segment: int = 8
     """Frames drawn from a segment for the inner step and for the outer loss of one meta-example."""
+    first_frame_in_segments: bool = False
+    """Every segment drawn for an inner or outer step includes the subtask's first frame: the one
+    at which the hand is furthest from where the subtask ends, so the frame from which the
+    subtask end is hardest to read, and the one MIL predicts it from."""
     adaptation_steps: int | None = None
     """Inner steps on a one-shot segment at evaluation (default: inner_steps)."""
     pairing_seed: int = 0

@@ -86,8 +86,9 @@ class MamlPolicy(SubtaskBCPolicy):
                                   strict=True):
             episode, subtask = self.segments.locate(int(episode), int(index))
             train = self.segments.segment(self.segments.partner(episode, self._rng), subtask,
-                                          config.frames_per_segment, self._rng)
-            validation = self.segments.segment(episode, subtask, config.frames_per_segment, self._rng)
+                                          config.frames_per_segment, self._rng, config.first_frame_in_segments)
+            validation = self.segments.segment(episode, subtask, config.frames_per_segment, self._rng,
+                                               config.first_frame_in_segments)
             phi, losses = self.adapt(theta, train, subtask, config.inner_steps, create_graph=not config.first_order)
             loss, metrics = self._segment_loss(phi, validation, subtask)
             outer.append(loss)

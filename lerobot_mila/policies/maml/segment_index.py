@@ -71,13 +71,17 @@ class SegmentIndex:
         return int(others[rng.integers(len(others))])
 
     def segment(self, episode: int, subtask: int, frames: int | None = None,
-                rng: np.random.Generator | None = None) -> dict[str, torch.Tensor]:
+                rng: np.random.Generator | None = None, with_first: bool = False) -> dict[str, torch.Tensor]:
         """Frames of `episode` in `subtask`: `frames` of them drawn without replacement (all if
-        None or fewer): image (K, 3, S, S) in [0, 1], state (K, D), action (K, 4), end (K, 3): the
-        hand's position at the end of the subtask."""
+        None or fewer; `with_first` keeps the subtask's first frame among them): image (K, 3, S, S)
+        in [0, 1], state (K, D), action (K, 4), end (K, 3): the hand's position at the end of the
+        subtask."""
         where = np.flatnonzero(self.subtasks[episode] == subtask)
         if frames is not None and len(where) > frames:
-            where = np.sort(rng.choice(where, size=frames, replace=False))
+            if with_first:
+                where = np.concatenate([where[:1], np.sort(rng.choice(where[1:], size=frames - 1, replace=False))])
+            else:
+                where = np.sort(rng.choice(where, size=frames, replace=False))
         offset, _ = self.spans[episode]
         image = torch.from_numpy(np.asarray(self.frames[offset + where])).float().div_(255.0)
         picked = torch.from_numpy(where)
