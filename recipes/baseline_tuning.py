@@ -50,6 +50,28 @@ def given_checkpoints(pairs: list[str]) -> dict[str, tuple[Path, str]]:
     return checkpoints
 
 
+NOT_SETTINGS = {"device", "frame_cache_dir", "adaptation_repo_id", "adaptation_root", "push_to_hub", "repo_id",
+                "pretrained_path", "image_size", "use_amp", "torch_threads"}
+
+
+def settings(path: Path, policy_type: str) -> str:
+    """What sets a checkpoint apart: its config's values that differ from the type's defaults,
+    and lerobot-train's steps and batch size."""
+    from lerobot.configs.policies import PreTrainedConfig
+
+    import lerobot_mila  # noqa: F401  (registers the plugin's types)
+
+    defaults = vars(PreTrainedConfig.get_choice_class(policy_type)())
+    config = json.loads((path / "config.json").read_text())
+    changed = [f"{k}={v}" for k, v in config.items() if k not in NOT_SETTINGS and k in defaults
+               and isinstance(v, (bool, int, float, str)) and v != defaults[k]]
+    train = path / "train_config.json"
+    if train.is_file():
+        run = json.loads(train.read_text())
+        changed.insert(0, f"{run.get('steps')} steps at batch {run.get('batch_size')}")
+    return ", ".join(changed) or "defaults"
+
+
 def training_datasets(data: Path) -> pipeline.Datasets:
     """The recipe's datasets with the meta set standing in for the one-shot set (training objects)."""
     specs = {}
@@ -68,13 +90,14 @@ def markdown(rows: list[dict], args) -> str:
         f"# Baseline tuning on the training objects: {args.variant}, {args.episodes} episodes, seeds "
         f"{args.seed}..{args.seed + args.episodes - 1}",
         "",
-        "| checkpoint | policy type | success | reach/grasp | place | push |",
-        "|---|---|---|---|---|---|",
+        "| checkpoint | policy type | settings | success | reach/grasp | place | push |",
+        "|---|---|---|---|---|---|---|",
     ]
     for row in rows:
         subtasks = row.get("subtasks", {})
         pcs = [comparison_report._pc(subtasks.get(name), row["episodes"]) for name, _ in comparison_report.SUBTASKS]
-        lines.append(f"| {row['method']} | {row['policy_type']} | {row['pc_success']:.0f}% | " + " | ".join(pcs) + " |")
+        lines.append(f"| {row['method']} | {row['policy_type']} | {row.get('settings', '')} | {row['pc_success']:.0f}% | "
+                     + " | ".join(pcs) + " |")
     return "\n".join(lines) + "\n"
 
 
@@ -101,7 +124,7 @@ def main(argv: list[str] | None = None) -> int:
                                     seed=args.seed, object_set="train", image_size=args.image_size,
                                     policy_type=policy_type, episode_log=True, progress_position=slot, label=label)
         row = comparison_report.cell(label, args.variant, summary, read_episode_log(eval_dir / "episodes.jsonl"))
-        return {**row, "policy_type": policy_type, "checkpoint": str(path)}
+        return {**row, "policy_type": policy_type, "checkpoint": str(path), "settings": settings(path, policy_type)}
 
     with ThreadPoolExecutor(max(1, args.eval_jobs)) as pool:
         rows = list(pool.map(evaluate, checkpoints, [k % max(1, args.eval_jobs) for k in range(len(checkpoints))]))
