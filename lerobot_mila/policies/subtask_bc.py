@@ -56,7 +56,9 @@ class SubtaskBCConfig(PluginTrainingPresets, PreTrainedConfig):
     """MIL's auxiliary output (Finn et al. 2017, their `learn_final_eept`): from the image alone,
     predict where the hand will be when the active subtask ends, give the trunk that point relative
     to the hand, and train the prediction on the demos' own subtask ends. Without a goal image,
-    this is what tells a per-step policy where the object is."""
+    it makes the encoder find what the subtask goes to (MAML, session 7, new layouts of the
+    training objects: the reach end read from the first frame within 2.0 cm, median, with
+    `first_frame_in_segments`, 16 cm without it; closed-loop grasps stayed rare)."""
     segment_end_loss_weight: float = 1.0
     """Weight of the subtask-end error (in units of action_scale_m, squared) against the action loss."""
     augment_shift_px: int = 0
@@ -125,7 +127,8 @@ class SubtaskActionNet(nn.Module):
         self.end_heads = nn.Linear(config.embedding_dim, config.n_subtasks * 3) if config.predict_segment_end else None
         self.encoder = make_encoder("keypoints", list(config.encoder_channels), config.embedding_dim,
                                     config.image_size, config.encoder_keypoints)
-        inputs = config.embedding_dim * (2 if goal_conditioned else 1) + config.state_dim + (3 if config.predict_segment_end else 0)
+        inputs = (config.embedding_dim * (2 if goal_conditioned else 1) + config.state_dim
+                  + (3 if config.predict_segment_end else 0))
         self.trunk = nn.Sequential(
             nn.Linear(inputs, config.hidden_dim), nn.ReLU(),
             nn.Linear(config.hidden_dim, config.hidden_dim), nn.ReLU(),
