@@ -136,8 +136,12 @@ class SubtaskActionNet(nn.Module):
         self.heads = nn.Linear(config.hidden_dim, config.n_subtasks * 4)
 
     def forward(self, image: torch.Tensor, state: torch.Tensor, subtask: torch.Tensor,
-                goal_image: torch.Tensor | None = None) -> torch.Tensor:
-        """image, goal_image (B, 3, H, W) in [0, 1], state (B, D), subtask (B,) long."""
+                goal_image: torch.Tensor | None = None, end: torch.Tensor | None = None,
+                hold_first_end: bool = False) -> torch.Tensor:
+        """image, goal_image (B, 3, H, W) in [0, 1], state (B, D), subtask (B,) long. With the
+        subtask-end head, the trunk acts towards `end` (B, 3) when given, else towards the first
+        row's predicted end with `hold_first_end` (the rows are one segment in time order), else
+        towards each row's own prediction; the output's end columns are always the own prediction."""
         batch = image.shape[0]
         images = resize_images(image.float(), self.image_size)
         if self.goal_conditioned:
@@ -155,9 +159,11 @@ class SubtaskActionNet(nn.Module):
         # From the current image only (as MIL's), which shows both the hand and what it goes to, as
         # an offset from the hand: an untrained head then points at the hand, not at the origin.
         offset = self.end_heads(encoded[:batch]).view(batch, self.n_subtasks, 3)[rows, subtask] * END_UNIT_M
-        end = state[:, self.ee_indices] + offset
-        hidden = self.trunk(torch.cat([features, state, offset / self.action_scale_m], dim=-1))
-        return torch.cat([self.heads(hidden).view(batch, self.n_subtasks, 4)[rows, subtask], end], dim=-1)
+        hand = state[:, self.ee_indices]
+        predicted = hand + offset
+        target = end if end is not None else predicted[:1].expand_as(predicted) if hold_first_end else predicted
+        hidden = self.trunk(torch.cat([features, state, (target - hand) / self.action_scale_m], dim=-1))
+        return torch.cat([self.heads(hidden).view(batch, self.n_subtasks, 4)[rows, subtask], predicted], dim=-1)
 
 
 def action_loss(output: torch.Tensor, action: torch.Tensor, ee: torch.Tensor, scale: float) -> tuple[torch.Tensor, dict]:

@@ -32,6 +32,7 @@ def test_the_baselines_are_registered_beside_mila():
         ("maml", dict(augment_shift_px=-1), "--policy.augment_shift_px"),
         ("gcbc", dict(predict_segment_end=True), "--policy.predict_segment_end"),
         ("maml", dict(segment_end_loss_weight=-1.0), "--policy.segment_end_loss_weight"),
+        ("maml", dict(hold_segment_end=True, predict_segment_end=True), "--policy.first_frame_in_segments"),
     ],
 )
 def test_bad_values_name_their_flag(policy_type, values, flag):

@@ -104,6 +104,32 @@ def test_the_segment_end_head_learns_where_each_subtask_ends(policy_datasets):
     assert action.shape == (1, 4) and set(action[:, 3].tolist()) <= {0.0, 1.0}
 
 
+def test_a_held_subtask_end_is_read_once_per_subtask_and_cleared_by_reset(policy_datasets):
+    policy = baseline_policy("maml", policy_datasets.train_root, predict_segment_end=True,
+                             first_frame_in_segments=True, hold_segment_end=True).eval()
+    record = policy_datasets.oneshot_records[0]
+    goals = record_goal_images(record)
+    stages = np.asarray(record.stages)
+    first, later = int(np.flatnonzero(stages == 0)[0]), int(np.flatnonzero(stages == 0)[-1])
+    policy.select_action(privileged_batch(record, first, goals))
+    subtask, held = policy._held_ends[0]
+    assert subtask == 0 and held.shape == (1, 3)
+    # Later in the same subtask the trunk acts towards the held end, not a fresh reading.
+    batch = privileged_batch(record, later, goals)
+    action = policy.select_action(batch)
+    assert policy._held_ends[0][1] is held
+    image, state = batch["observation.images.top"], batch["observation.state"]
+    towards_held = policy.net(image, state, torch.zeros(1, dtype=torch.long), end=held)
+    towards_fresh = policy.net(image, state, torch.zeros(1, dtype=torch.long))
+    torch.testing.assert_close(action[:, :3], state[:, 8:11] + towards_held[:, :3] * policy.config.action_scale_m)
+    assert not torch.equal(towards_held[:, :3], towards_fresh[:, :3])
+    # A new subtask reads its own end; reset() forgets them all.
+    policy.select_action(privileged_batch(record, int(np.flatnonzero(stages == 1)[0]), goals))
+    assert policy._held_ends[0][0] == 1
+    policy.reset()
+    assert policy._held_ends == {}
+
+
 def test_adaptation_is_cached_per_task_and_changes_the_actions(policy_datasets, tmp_path, caplog):
     policy = baseline_policy("maml", policy_datasets.train_root)
     policy.save_pretrained(tmp_path / "maml")

@@ -41,6 +41,11 @@ class MamlConfig(SubtaskBCConfig):
     """Every segment drawn for an inner or outer step includes the subtask's first frame: the one
     at which the hand is furthest from where the subtask ends, so the frame from which the
     subtask end is hardest to read, and the one MIL predicts it from."""
+    hold_segment_end: bool = False
+    """With predict_segment_end: act for the whole subtask towards the end read from its first
+    frame (MIL reads the final pose from the initial image), in training (needs
+    first_frame_in_segments) and at evaluation (the policy keeps it until the subtask changes),
+    instead of re-reading it at every step while the arm moves through the image."""
     adaptation_steps: int | None = None
     """Inner steps on a one-shot segment at evaluation (default: inner_steps)."""
     pairing_seed: int = 0
@@ -53,6 +58,9 @@ class MamlConfig(SubtaskBCConfig):
             raise ValueError("--policy.inner_steps and --policy.adaptation_steps must be >= 0")
         if not self.inner_lr > 0:
             raise ValueError(f"--policy.inner_lr must be > 0, got {self.inner_lr}")
+        if self.hold_segment_end and not (self.predict_segment_end and self.first_frame_in_segments):
+            raise ValueError("--policy.hold_segment_end=true needs --policy.predict_segment_end=true and "
+                             "--policy.first_frame_in_segments=true (it holds the first frame's prediction)")
         if self.frames_per_segment < 1:
             raise ValueError(f"--policy.frames_per_segment must be >= 1, got {self.frames_per_segment}")
 

@@ -40,9 +40,11 @@ class MamlPolicy(SubtaskBCPolicy):
         self._adapted: dict[str, list[Params]] = {}
         self._adaptation_index: SegmentIndex | None = None
         self._warned_tasks: set[str] = set()
+        self._held_ends: dict[int, tuple[int, Tensor]] = {}
 
     def reset(self):
-        pass  # the adapted parameters stay cached per task; nothing else lives between steps
+        # The adapted parameters stay cached per task; only the held subtask ends are per episode.
+        self._held_ends = {}
 
     # ------------------------------------------------------------------ learning
 
@@ -56,7 +58,8 @@ class MamlPolicy(SubtaskBCPolicy):
     def _segment_loss(self, params: Params, segment: dict[str, Tensor], subtask: int) -> tuple[Tensor, dict]:
         state = segment["state"]
         subtasks = torch.full((state.shape[0],), subtask, dtype=torch.long)
-        output = functional_call(self.net, params, (segment["image"], state, subtasks))
+        output = functional_call(self.net, params, (segment["image"], state, subtasks),
+                                 {"hold_first_end": self.config.hold_segment_end})
         ee = self.ee_positions(state)
         per_frame, metrics = action_loss(output, segment["action"], ee, self.config.action_scale_m)
         if self.config.predict_segment_end:
@@ -126,7 +129,12 @@ class MamlPolicy(SubtaskBCPolicy):
             c = int(subtask[row])
             adapted = self.params_for_task(str(tasks[row]))
             params = self._params() if adapted is None else adapted[c]
-            output = functional_call(self.net, params, (image[row : row + 1], state[row : row + 1], subtask[row : row + 1]))
+            held = self._held_ends.get(row) if config.hold_segment_end else None
+            end = held[1] if held is not None and held[0] == c else None
+            output = functional_call(self.net, params, (image[row : row + 1], state[row : row + 1], subtask[row : row + 1]),
+                                     {"end": end})
+            if config.hold_segment_end and end is None:
+                self._held_ends[row] = (c, output[:, 4:7])
             actions.append(actions_from_output(output, self.ee_positions(state[row : row + 1]), config.action_scale_m))
         return torch.cat(actions)
 
