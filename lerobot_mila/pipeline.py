@@ -6,7 +6,8 @@ log file next to their results); every stage skips itself when its result is alr
 
 - :func:`ensure_datasets`: a dataset whose ``meta/mila_collection.json`` says complete is kept,
   an unfinished one is resumed, a missing one is collected (:func:`lerobot_mila.data.collect.collect`).
-- :func:`train`: skipped when ``<output>/checkpoints/last/pretrained_model`` exists.
+- :func:`train`: skipped when its checkpoint and ``pipeline_timing.json`` exist; with ``save_every``
+  a cut-short run resumes from its last saved checkpoint.
 - :func:`evaluate`: skipped when ``<output>/eval_info.json`` exists; returns :func:`eval_summary`.
 
 The pure helpers (:func:`eval_summary`, :func:`markdown_table`) build the reports from LeRobot's
@@ -104,12 +105,14 @@ def ensure_datasets(specs: Sequence[DatasetSpec], *, workers: int | None = None,
 # ----------------------------------------------------------------------------- subprocesses
 
 def run_logged(command: list[str], log_path: Path, *, progress: tqdm | None = None,
-               parse: Callable[[str], int | None] | None = None, cwd: Path | None = None) -> float:
-    """Run `command`, its output to `log_path`; update `progress` with what `parse` reads from each
-    line. Raises RuntimeError with the log's tail when it fails. Returns the wall time (s)."""
+               parse: Callable[[str], int | None] | None = None, cwd: Path | None = None,
+               append: bool = False) -> float:
+    """Run `command`, its output to `log_path` (after what is there with `append`); update
+    `progress` with what `parse` reads from each line. Raises RuntimeError with the log's tail when
+    it fails. Returns the wall time (s)."""
     log_path.parent.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
-    with open(log_path, "w") as log:
+    with open(log_path, "a" if append else "w") as log:
         log.write(" ".join(command) + "\n\n")
         log.flush()
         process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, bufsize=1,
@@ -191,41 +194,78 @@ def policy_eval_args(policy_type: str, datasets: Datasets, cache_dir: Path) -> l
     return args
 
 
+def saved_step(train_dir: Path) -> int | None:
+    """The step of the last checkpoint lerobot-train saved in `train_dir` (None without one)."""
+    state = Path(train_dir) / "checkpoints" / "last" / "training_state" / "training_step.json"
+    return json.loads(state.read_text())["step"] if state.is_file() else None
+
+
 def train(train_dir: Path, datasets: Datasets, *, steps: int, batch_size: int = 8, image_size: int = 64,
           num_workers: int = 0, log_freq: int | None = None, extra: Sequence[str] = (), policy_type: str = "mila",
-          seed: int = 1000, progress_position: int | None = None) -> Path:
+          seed: int = 1000, progress_position: int | None = None, save_every: int | None = None) -> Path:
     """lerobot-train --policy.type=<policy_type> on the meta set (MiLa: the skills dataset fits
     its repertoire); the checkpoint. LeRobot's default --seed (1000) unless given.
 
-    Skipped when the checkpoint exists. An unfinished run (output folder without it) is replaced.
+    Skipped when finished (``pipeline_timing.json`` beside the checkpoint). With `save_every`,
+    lerobot-train also saves a checkpoint every that many steps, and a run cut short after one
+    resumes from it (``lerobot-train --resume``: weights, optimizer, schedule, data order and RNG;
+    the plugin policies' own pairing draws start again from their seed). Any other unfinished run
+    is replaced. ``pipeline_timing.json``'s ``wall_s`` counts the time that led to kept steps: a
+    cut-short invocation counts until its last save.
     """
+    train_dir = Path(train_dir)
     checkpoint = checkpoint_path(train_dir)
-    if checkpoint.is_dir():
-        timing = Path(train_dir) / "pipeline_timing.json"
-        trained = json.loads(timing.read_text()) if timing.is_file() else {}
+    timing = train_dir / "pipeline_timing.json"
+    if checkpoint.is_dir() and timing.is_file():
+        trained = json.loads(timing.read_text())
         note = ""
-        if trained and (trained.get("steps"), trained.get("batch_size")) != (steps, batch_size):
+        if (trained.get("steps"), trained.get("batch_size")) != (steps, batch_size):
             note = (f" (trained with {trained.get('steps')} steps at batch {trained.get('batch_size')}, not "
                     f"{steps} at {batch_size}: delete {train_dir} to train again)")
         print(f"  reusing checkpoint {checkpoint}{note}")
         return checkpoint
-    train_dir = Path(train_dir)
-    if train_dir.exists():
-        import shutil
+    attempts_path = train_dir.parent / f"{train_dir.name}_attempts.json"
+    attempts = json.loads(attempts_path.read_text()) if attempts_path.is_file() else []
+    resume_from = saved_step(train_dir) if save_every else None
+    if resume_from:
+        last_save = (train_dir / "checkpoints" / "last" / "training_state" / "training_step.json").stat().st_mtime
+        if attempts:  # the cut-short attempt's time up to its last save led to kept steps
+            attempts[-1]["kept_s"] = max(0.0, last_save - attempts[-1]["started"])
+        else:  # started before attempts were recorded
+            attempts = [{"started": None, "from_step": 0, "kept_s": None}]
+        command = [str(BIN / "lerobot-train"), f"--config_path={checkpoint / 'train_config.json'}", "--resume=true"]
+        print(f"  resuming {train_dir} from its checkpoint at step {resume_from} of {steps}")
+    else:
+        attempts = []
+        if train_dir.exists():
+            import shutil
 
-        shutil.rmtree(train_dir)  # lerobot-train refuses an existing output_dir without --resume
-    log_freq = log_freq or max(1, min(50, steps // 20))
-    command = [
-        str(BIN / "lerobot-train"), f"--dataset.repo_id={datasets.meta.repo_id}", f"--dataset.root={datasets.meta.root}",
-        *policy_train_args(policy_type, datasets, train_dir.parent / "frame_cache", image_size),
-        f"--steps={steps}", f"--batch_size={batch_size}", "--env_eval_freq=0", f"--save_freq={steps}",
-        f"--log_freq={log_freq}", f"--num_workers={num_workers}", "--wandb.enable=false", f"--seed={seed}",
-        f"--output_dir={train_dir}", *extra,
-    ]
-    with tqdm(total=steps, desc=f"lerobot-train {policy_type}", unit="step", position=progress_position) as bar:
-        seconds = run_logged(command, train_dir.parent / "train.log", progress=bar, parse=parse_train_step)
-    (train_dir / "pipeline_timing.json").write_text(json.dumps({"steps": steps, "batch_size": batch_size,
-                                                                "wall_s": seconds}))
+            shutil.rmtree(train_dir)  # lerobot-train refuses an existing output_dir without --resume
+        log_freq = log_freq or max(1, min(50, steps // 20))
+        command = [
+            str(BIN / "lerobot-train"), f"--dataset.repo_id={datasets.meta.repo_id}",
+            f"--dataset.root={datasets.meta.root}",
+            *policy_train_args(policy_type, datasets, train_dir.parent / "frame_cache", image_size),
+            f"--steps={steps}", f"--batch_size={batch_size}", "--env_eval_freq=0",
+            f"--save_freq={min(save_every or steps, steps)}", f"--log_freq={log_freq}", f"--num_workers={num_workers}",
+            "--wandb.enable=false", f"--seed={seed}", f"--output_dir={train_dir}", *extra,
+        ]
+    attempts.append({"started": time.time(), "from_step": resume_from or 0})
+    train_dir.parent.mkdir(parents=True, exist_ok=True)
+    attempts_path.write_text(json.dumps(attempts, indent=1))
+    with tqdm(total=steps, initial=resume_from or 0, desc=f"lerobot-train {policy_type}", unit="step",
+              position=progress_position) as bar:
+        seconds = run_logged(command, train_dir.parent / "train.log", progress=bar, parse=parse_train_step,
+                             append=bool(resume_from))
+    earlier = [a["kept_s"] for a in attempts[:-1]]
+    record = {"steps": steps, "batch_size": batch_size,
+              "wall_s": seconds + sum(k for k in earlier if k is not None)}
+    if earlier:
+        record["resumed_at_steps"] = [a["from_step"] for a in attempts[1:]]
+    if None in earlier:
+        record["wall_s_misses_an_attempt"] = True
+    timing.write_text(json.dumps(record))
+    attempts_path.unlink()
     return checkpoint
 
 

@@ -10,7 +10,8 @@ interrupted run resumes where it stopped):
   1. datasets: the meta demos (25 per training object), the skills (6 per skill) and one one-shot
      demo per held-out object, collected into <output>/data, or the complete ones in --data DIR;
   2. lerobot-train per method (METHODS: policy type, steps, batch size, flags), --train-jobs at a
-     time (each training uses one core), or --checkpoint METHOD=PATH to use a trained one;
+     time (each training uses one core), or --checkpoint METHOD=PATH to use a trained one; each
+     saves SAVES_PER_TRAINING checkpoints, and one cut short resumes from its last (--resume);
   3. lerobot-eval per cell (method x condition): --episodes on seeds --seed.. with the env's
      episode log (misplacement, stages reached, jerk); MiLa and MAML adapt on the one-shot demo,
      the baselines get the env's privileged subtask and goal images; --eval-jobs cells at a time;
@@ -58,6 +59,7 @@ METHODS = {
     ), why="no downloaded weights; a smaller transformer and 2 s chunks for 64 px frames and 10 s demos"),
 }
 QUICK_STEPS = 10
+SAVES_PER_TRAINING = 5  # a training cut short (a session's end) resumes from the last of these
 
 
 class RecipeInputError(SystemExit):
@@ -120,7 +122,8 @@ def train_method(key: str, datasets: pipeline.Datasets, args, slot: int) -> Path
     steps = QUICK_STEPS if args.quick else method.steps
     return pipeline.train(args.output / key / "train", datasets, steps=steps, batch_size=method.batch_size,
                           image_size=args.image_size, policy_type=method.policy_type, extra=method.args,
-                          seed=args.train_seed, progress_position=slot)
+                          seed=args.train_seed, progress_position=slot,
+                          save_every=max(1, steps // SAVES_PER_TRAINING))
 
 
 def evaluate_cell(key: str, checkpoint: Path, condition: str, datasets: pipeline.Datasets, args, slot: int) -> dict:
