@@ -95,7 +95,7 @@ def markdown(rows: list[dict], args) -> str:
     ]
     for row in rows:
         subtasks = row.get("subtasks", {})
-        pcs = [comparison_report._pc(subtasks.get(name), row["episodes"]) for name, _ in comparison_report.SUBTASKS]
+        pcs = [comparison_report.percent(subtasks.get(name), row["episodes"]) for name, _ in comparison_report.SUBTASKS]
         lines.append(f"| {row['method']} | {row['policy_type']} | {row.get('settings', '')} | {row['pc_success']:.0f}% | "
                      + " | ".join(pcs) + " |")
     return "\n".join(lines) + "\n"

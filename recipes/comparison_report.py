@@ -44,7 +44,8 @@ def training_info(train_dir: Path, checkpoint: Path) -> dict:
     return {"checkpoint": str(checkpoint), "given": True}
 
 
-def _pc(count: int | None, n: int) -> str:
+def percent(count: int | None, n: int) -> str:
+    """`count` of `n` as a whole percentage, "n/a" when the count is unknown."""
     return "n/a" if count is None else f"{100.0 * count / max(n, 1):.0f}%"
 
 
@@ -62,7 +63,7 @@ def markdown(cells: list[dict], trainings: dict, methods: dict, args) -> str:
              "|---|" + "---|" * (len(conditions) + 1)]
     for key in keys:
         paper = PAPER.get(key)
-        cells_text = [_pc(at[(key, c)]["success"], at[(key, c)]["episodes"]) if (key, c) in at else "n/a"
+        cells_text = [percent(at[(key, c)]["success"], at[(key, c)]["episodes"]) if (key, c) in at else "n/a"
                       for c in conditions]
         lines.append(f"| {methods[key].label} | " + " | ".join(cells_text) + f" | {sum(paper) if paper else '-'}"
                      + ("%" if paper else "") + " |")
@@ -77,9 +78,9 @@ def markdown(cells: list[dict], trainings: dict, methods: dict, args) -> str:
             subtasks = c.get("subtasks", {})
             jerk = " / ".join("n/a" if c.get(k) is None else f"{c[k]:.1f}"
                               for k in ("mean_squared_jerk", "mean_squared_jerk_successes"))
-            lines.append(f"| {methods[key].label} | {_pc(c.get('with_misplacement'), c['episodes'])} | "
-                         f"{_pc(c.get('proper_placing'), c['episodes'])} | {_pc(c['success'], c['episodes'])} | "
-                         + " | ".join(_pc(subtasks.get(name), c["episodes"]) for name, _ in SUBTASKS)
+            lines.append(f"| {methods[key].label} | {percent(c.get('with_misplacement'), c['episodes'])} | "
+                         f"{percent(c.get('proper_placing'), c['episodes'])} | {percent(c['success'], c['episodes'])} | "
+                         + " | ".join(percent(subtasks.get(name), c["episodes"]) for name, _ in SUBTASKS)
                          + f" | {jerk} |")
     lines += ["", "Jerk: the mean of |d³p/dt³|² along the measured hand path at 10 Hz; under perturbation the pushes "
               "on the arm dominate it, so compare it within a condition, and on successful episodes across methods.",
