@@ -11,7 +11,8 @@ Stages (each skipped when its result is in --output, default outputs/mila_target
      object), through lerobot_mila.pipeline.ensure_datasets;
   2. throughput: a short lerobot-train run measures steps/s; --steps is derived from --minutes
      (the budget covers the whole lerobot-train process, start-up and checkpoint included);
-  3. lerobot-train --policy.type=mila for those steps;
+  3. lerobot-train --policy.type=mila for those steps, saving 5 checkpoints (a run cut short
+     resumes from its last: lerobot_mila.pipeline.train);
   4. per variant, lerobot-eval on the held-out objects with one-shot adaptation (success, videos
      of the first 10 episodes), then the same seeds in this process
      (lerobot_mila.policy_rollout) for what eval_info.json does not hold: misplacement and
@@ -212,7 +213,7 @@ def main(argv: list[str] | None = None) -> int:
 
     clock.stage(f"3/5 lerobot-train ({steps} steps)")
     checkpoint = pipeline.train(output / "train", datasets, steps=steps, batch_size=args.batch_size,
-                                image_size=args.image_size, extra=args.train_arg)
+                                image_size=args.image_size, extra=args.train_arg, save_every=max(1, steps // 5))
     train_info = json.loads((output / "train" / "pipeline_timing.json").read_text())
     bench = pipeline.train_rates((output / "train.log").read_text(), args.batch_size) if (output / "train.log").is_file() \
         else None
