@@ -29,6 +29,10 @@ def test_default_skills_are_the_demonstrators_primitives_in_order():
     (dict(segment_duration_weight=0.0), "--policy.segment_duration_weight"),  # segmented timing needs it
     (dict(segment_duration_log_std=0.0), "--policy.segment_duration_log_std"),
     (dict(max_segmentation_cost_ratio=0.5), "--policy.max_segmentation_cost_ratio"),
+    (dict(segment_goal_weight=-1.0), "--policy.segment_goal_weight"),
+    (dict(segment_goal_std_m=0.0), "--policy.segment_goal_std_m"),
+    (dict(segment_goal_weight=1.0, segment_duration_weight=0.0, eq6_timing="predicted"),
+     "--policy.segment_duration_weight"),  # the goal fit needs the segmentation
     (dict(optimizer_lr_end=1e-2), "--policy.optimizer_lr_end"),
 ])
 def test_bad_values_name_their_flag(values, flag):

@@ -3,6 +3,8 @@ and NoWeight is exactly the identity-covariance loss."""
 
 from __future__ import annotations
 
+import copy
+
 import numpy as np
 import pytest
 import torch
@@ -16,6 +18,8 @@ from lerobot_mila.policies.mila.meta_learning import (
     plan_demo,
     plan_loss,
     segment_duration_loss,
+    segment_end_points,
+    segment_goal_loss,
 )
 from lerobot_mila.data.collection.segments import clean_skill_runs
 from lerobot_mila.primitives import covariance_weighted_loss
@@ -75,6 +79,44 @@ def test_the_durations_are_fitted_to_the_demos_segmentation(training_policy):
         optimizer.step()
     after = error()
     assert after < 0.5 * before, f"duration error went {before:.3f} -> {after:.3f} s"
+
+
+def test_the_goals_are_fitted_to_where_each_skill_ends_in_the_segmentation(training_policy, policy_datasets):
+    # --policy.segment_goal_weight adds the term to each demo's loss, and trained on it alone
+    # the network moves every goal towards that demo's own segment ends.
+    policy, config = training_policy, training_policy.config
+    params = dict(policy.net.named_parameters())
+    demos = [policy.episodes.demo(e) for e in policy.episodes.episodes]
+    for episode, record in enumerate(policy_datasets.train_records):  # the targets: where the demonstrator
+        runs, _ = clean_skill_runs(np.asarray(record.primitives))     # switched skills (never read by MiLa)
+        switched = policy.episodes.demo(episode).trajectory[[min(end, len(record.actions) - 1) for _, _, end in runs]]
+        off = (segment_end_points(policy.episodes.demo(episode), config.dt) - switched).norm(dim=-1)
+        assert off.max() < 0.015, (episode, off)  # 0 to 1.1 cm: boundaries within a frame or two
+    plan = plan_demo(policy.net, params, policy.repertoire, demos[0], use_goal_image=False)
+    term = segment_goal_loss(plan, demos[0], config.dt, 0.02)
+    weighted = copy.deepcopy(config)
+    weighted.segment_goal_weight, weighted.segment_goal_std_m = 0.5, 0.02
+    with torch.no_grad():
+        base = demo_loss(policy.net, params, policy.repertoire, demos[0], config, use_goal_image=False)[0]
+        added = demo_loss(policy.net, params, policy.repertoire, demos[0], weighted, use_goal_image=False)[0]
+    torch.testing.assert_close(added - base, 0.5 * term.detach(), rtol=1e-5, atol=1e-6)
+
+    def error() -> float:
+        with torch.no_grad():
+            plans = [plan_demo(policy.net, params, policy.repertoire, d, use_goal_image=False) for d in demos]
+        return float(np.mean([(p.goal - segment_end_points(d, config.dt)).norm(dim=-1).mean()
+                              for p, d in zip(plans, demos)]))
+
+    optimizer = torch.optim.Adam(policy.net.parameters(), lr=1e-2)
+    before = error()
+    for _ in range(40):
+        loss = sum(segment_goal_loss(plan_demo(policy.net, params, policy.repertoire, d, use_goal_image=False), d,
+                                     config.dt, config.segment_goal_std_m) for d in demos)
+        optimizer.zero_grad()
+        loss.backward()
+        optimizer.step()
+    after = error()
+    assert after < 0.5 * before, f"goal error went {100 * before:.1f} -> {100 * after:.1f} cm"
 
 
 def test_the_demos_are_segmented_where_the_demonstrator_switched_primitives(training_policy, policy_datasets):

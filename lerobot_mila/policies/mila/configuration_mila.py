@@ -138,6 +138,15 @@ class MilaConfig(PluginTrainingPresets, PreTrainedConfig):
     whatever the predicted durations; these are then fitted by the segmentation term alone)."""
     segment_duration_log_std: float = 0.1
     """The segmentation fit's scale in log-duration: a duration 10% off costs 1."""
+    segment_goal_weight: float = 0.0
+    """Weight of the fit of each goal g_c to where the demo is at the end of skill c in the
+    inferred segmentation (meta_learning.segment_goal_loss; no label is read), beside Eq. 6. 0
+    (the default) is Eq. 6 alone. Why it exists: Eq. 6's own optimum, goals free per demo with the
+    inferred durations, lies 0.5 / 0.8 / 0.7 / 0.3 cm from those end points (median over 30
+    training demos), yet the trained network's adapted goals stay 1.1 / 2.2 / 2.0 / 1.4 cm away
+    and its training goal error stops falling after about 2500 steps; the grasp needs about 1 cm."""
+    segment_goal_std_m: float = 0.01
+    """The goal fit's scale: a goal this far from the segment's end costs 1."""
     pairing_seed: int = 0
     exclude_episodes: list[int] = field(default_factory=list)
     """Training episodes MiLa ignores (too short, or the only demo of their task). The policy
@@ -218,6 +227,11 @@ class MilaConfig(PluginTrainingPresets, PreTrainedConfig):
         if self.max_segmentation_cost_ratio != 0 and not self.max_segmentation_cost_ratio > 1:
             raise ValueError("--policy.max_segmentation_cost_ratio must be 0 (keep every demo) or > 1 (a multiple "
                              f"of the median cost), got {self.max_segmentation_cost_ratio}")
+        if self.segment_goal_weight < 0 or not self.segment_goal_std_m > 0:
+            raise ValueError("--policy.segment_goal_weight must be >= 0 and --policy.segment_goal_std_m > 0, "
+                             f"got {self.segment_goal_weight} and {self.segment_goal_std_m}")
+        if self.segment_goal_weight > 0 and self.segment_duration_weight <= 0:
+            raise ValueError("--policy.segment_goal_weight needs the segmentation: --policy.segment_duration_weight > 0")
         if self.segment_duration_weight < 0 or not self.segment_duration_log_std > 0:
             raise ValueError("--policy.segment_duration_weight must be >= 0 and --policy.segment_duration_log_std > 0, "
                              f"got {self.segment_duration_weight} and {self.segment_duration_log_std}")

@@ -108,6 +108,24 @@ def segment_duration_loss(plan: Plan, demo: Demo, log_std: float) -> torch.Tenso
     return (((plan.duration.log() - target.log()) / log_std) ** 2).mean()
 
 
+def end_points(demo: Demo, durations: torch.Tensor, dt: float) -> torch.Tensor:
+    """(C, 3): where the demo is at the end of each subtask when they last `durations` (C,) s."""
+    index = torch.clamp(torch.round(torch.cumsum(durations, 0) / dt).long(), max=len(demo) - 1)
+    return demo.trajectory[index]
+
+
+def segment_end_points(demo: Demo, dt: float) -> torch.Tensor:
+    """(C, 3): where the demo is at the end of each skill of its inferred segmentation."""
+    return end_points(demo, inferred_durations(demo), dt)
+
+
+def segment_goal_loss(plan: Plan, demo: Demo, dt: float, std_m: float) -> torch.Tensor:
+    """Mean over skills of (|g_c - x(end_c)| / std_m)^2, end_c the end of skill c in the demo's
+    inferred segmentation: the goals fitted to where each skill ends in this very demo."""
+    target = segment_end_points(demo, dt).to(plan.goal.dtype)
+    return (((plan.goal - target) / std_m) ** 2).sum(-1).mean()
+
+
 def demo_loss(net, params, repertoire, demo, config, *, use_goal_image: bool) -> tuple[torch.Tensor, Plan]:
     plan = plan_demo(net, params, repertoire, demo, use_goal_image=use_goal_image)
     loss = plan_loss(repertoire, plan, demo, identity_covariance=config.identity_covariance,
@@ -119,6 +137,9 @@ def demo_loss(net, params, repertoire, demo, config, *, use_goal_image: bool) ->
     if config.segment_duration_weight > 0:
         loss = loss + config.segment_duration_weight * segment_duration_loss(plan, demo,
                                                                              config.segment_duration_log_std)
+    if config.segment_goal_weight > 0:
+        loss = loss + config.segment_goal_weight * segment_goal_loss(plan, demo, repertoire.dt,
+                                                                     config.segment_goal_std_m)
     return loss, plan
 
 
@@ -136,6 +157,4 @@ def goal_errors(plan: Plan, demo: Demo, dt: float) -> torch.Tensor:
     subtask's end (the inferred one when the demo was segmented, else the predicted one): a
     person can read it without knowing Sigma."""
     durations = plan.duration.detach() if demo.segment_durations is None else demo.segment_durations
-    ends = torch.cumsum(durations.to(plan.goal.dtype), 0)
-    index = torch.clamp(torch.round(ends / dt).long(), max=len(demo) - 1)
-    return (plan.goal.detach() - demo.trajectory[index]).norm(dim=-1)
+    return (plan.goal.detach() - end_points(demo, durations.to(plan.goal.dtype), dt)).norm(dim=-1)
