@@ -94,10 +94,11 @@ def test_the_goals_are_fitted_to_where_each_skill_ends_in_the_segmentation(train
         assert off.max() < 0.015, (episode, off)  # 0 to 1.1 cm: boundaries within a frame or two
     plan = plan_demo(policy.net, params, policy.repertoire, demos[0], use_goal_image=False)
     term = segment_goal_loss(plan, demos[0], config.dt, 0.02)
-    weighted = copy.deepcopy(config)
+    without, weighted = copy.deepcopy(config), copy.deepcopy(config)
+    without.segment_goal_weight = 0.0
     weighted.segment_goal_weight, weighted.segment_goal_std_m = 0.5, 0.02
     with torch.no_grad():
-        base = demo_loss(policy.net, params, policy.repertoire, demos[0], config, use_goal_image=False)[0]
+        base = demo_loss(policy.net, params, policy.repertoire, demos[0], without, use_goal_image=False)[0]
         added = demo_loss(policy.net, params, policy.repertoire, demos[0], weighted, use_goal_image=False)[0]
     torch.testing.assert_close(added - base, 0.5 * term.detach(), rtol=1e-5, atol=1e-6)
 
@@ -212,15 +213,17 @@ def test_noweight_is_the_identity_covariance_loss(policy_datasets, frame_cache_d
     with_sigma = plan_loss(weighted.repertoire, plan, demo, identity_covariance=weighted.config.identity_covariance,
                            scale=weighted.config.effective_loss_scale, timing=weighted.config.eq6_timing)
     assert not torch.allclose(got, with_sigma)
-    # demo_loss is that plus the same duration terms for both (MilaConfig.duration_loss_weight,
-    # duration_prior_weight, segment_duration_weight; NoWeight's segmentation is by the identity too).
+    # demo_loss is that plus the same duration and goal terms for both (MilaConfig.duration_loss_weight,
+    # duration_prior_weight, segment_duration_weight, segment_goal_weight; NoWeight's segmentation is by
+    # the identity too).
     total, _ = demo_loss(noweight.net, dict(noweight.net.named_parameters()), noweight.repertoire, demo,
                          noweight.config, use_goal_image=True)
     config = noweight.config
     durations = (config.duration_loss_weight * duration_loss(plan, demo, 0.1)
                  + config.duration_prior_weight * duration_prior_loss(plan, noweight.repertoire)
                  + config.segment_duration_weight * segment_duration_loss(plan, demo, config.segment_duration_log_std))
-    torch.testing.assert_close(total, got + durations)
+    goals = config.segment_goal_weight * segment_goal_loss(plan, demo, 0.1, config.segment_goal_std_m)
+    torch.testing.assert_close(total, got + durations + goals)
     # And through forward: the same pairs give the identity loss for NoWeight.
     for policy in (noweight, weighted):
         policy._pairing_rng = np.random.default_rng(0)

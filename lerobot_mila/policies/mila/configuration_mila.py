@@ -131,20 +131,24 @@ class MilaConfig(PluginTrainingPresets, PreTrainedConfig):
     predicted the same durations for every episode (subtask ends 1.8 / 4.0-4.3 / 5.0-5.3 /
     7.0-7.4 s against the demos' 1.6-2.5 / 4.7-5.7 / 5.8-7.2 / 7.8-10.5 s), so the approach's
     glance and window fell on the end of the place and its goal was learned 13-25 cm off. 0
-    turns it off (with --policy.eq6_timing=predicted: the paper's loss)."""
+    turns it off (with --policy.eq6_timing=predicted and --policy.segment_goal_weight=0: the
+    paper's loss)."""
     eq6_timing: str = "segmented"
     """Which durations place the rollouts of Eq. 6 on the demo: "predicted" (the paper) or
     "segmented" (the demo's inferred ones, so each goal is compared with its own skill's stretch
     whatever the predicted durations; these are then fitted by the segmentation term alone)."""
     segment_duration_log_std: float = 0.1
     """The segmentation fit's scale in log-duration: a duration 10% off costs 1."""
-    segment_goal_weight: float = 0.0
+    segment_goal_weight: float = 1.0
     """Weight of the fit of each goal g_c to where the demo is at the end of skill c in the
-    inferred segmentation (meta_learning.segment_goal_loss; no label is read), beside Eq. 6. 0
-    (the default) is Eq. 6 alone. Why it exists: Eq. 6's own optimum, goals free per demo with the
-    inferred durations, lies 0.5 / 0.8 / 0.7 / 0.3 cm from those end points (median over 30
-    training demos), yet the trained network's adapted goals stay 1.1 / 2.2 / 2.0 / 1.4 cm away
-    and its training goal error stops falling after about 2500 steps; the grasp needs about 1 cm."""
+    inferred segmentation (meta_learning.segment_goal_loss; no label is read), beside Eq. 6; 0 is
+    Eq. 6 alone. Why: Eq. 6's own optimum, goals free per demo with the inferred durations, lies
+    0.5 / 0.8 / 0.7 / 0.3 cm from those end points (median over 30 training demos), yet the
+    network trained without this term stayed 1.1 / 2.2 / 2.0 / 1.4 cm away, and its training goal
+    error stopped falling after about 2500 steps; the grasp needs about 1 cm. With weight 1 and the
+    same 5607 steps on the same 450 demos, the held-out adapted glance errors went 1.5 / 2.6 /
+    2.3 / 1.2 -> 1.1 / 1.9 / 1.9 / 1.0 cm, and success on 50 held-out episodes 54 -> 72% clean,
+    38 -> 50% occluded, 46 -> 52% perturbed (recipes.mila_targets, one training run each)."""
     segment_goal_std_m: float = 0.01
     """The goal fit's scale: a goal this far from the segment's end costs 1."""
     pairing_seed: int = 0
@@ -231,7 +235,8 @@ class MilaConfig(PluginTrainingPresets, PreTrainedConfig):
             raise ValueError("--policy.segment_goal_weight must be >= 0 and --policy.segment_goal_std_m > 0, "
                              f"got {self.segment_goal_weight} and {self.segment_goal_std_m}")
         if self.segment_goal_weight > 0 and self.segment_duration_weight <= 0:
-            raise ValueError("--policy.segment_goal_weight needs the segmentation: --policy.segment_duration_weight > 0")
+            raise ValueError("--policy.segment_goal_weight needs the segmentation: --policy.segment_duration_weight > 0, "
+                             "or --policy.segment_goal_weight=0")
         if self.segment_duration_weight < 0 or not self.segment_duration_log_std > 0:
             raise ValueError("--policy.segment_duration_weight must be >= 0 and --policy.segment_duration_log_std > 0, "
                              f"got {self.segment_duration_weight} and {self.segment_duration_log_std}")
