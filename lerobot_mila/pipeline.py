@@ -194,9 +194,13 @@ def policy_eval_args(policy_type: str, datasets: Datasets, cache_dir: Path) -> l
     return args
 
 
+def _last_step_file(train_dir: Path) -> Path:
+    return Path(train_dir) / "checkpoints" / "last" / "training_state" / "training_step.json"
+
+
 def saved_step(train_dir: Path) -> int | None:
     """The step of the last checkpoint lerobot-train saved in `train_dir` (None without one)."""
-    state = Path(train_dir) / "checkpoints" / "last" / "training_state" / "training_step.json"
+    state = _last_step_file(train_dir)
     return json.loads(state.read_text())["step"] if state.is_file() else None
 
 
@@ -228,7 +232,7 @@ def train(train_dir: Path, datasets: Datasets, *, steps: int, batch_size: int = 
     attempts = json.loads(attempts_path.read_text()) if attempts_path.is_file() else []
     resume_from = saved_step(train_dir) if save_every else None
     if resume_from:
-        last_save = (train_dir / "checkpoints" / "last" / "training_state" / "training_step.json").stat().st_mtime
+        last_save = _last_step_file(train_dir).stat().st_mtime
         if attempts:  # the cut-short attempt's time up to its last save led to kept steps
             attempts[-1]["kept_s"] = max(0.0, last_save - attempts[-1]["started"])
         else:  # started before attempts were recorded

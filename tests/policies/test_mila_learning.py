@@ -222,7 +222,7 @@ def test_noweight_is_the_identity_covariance_loss(policy_datasets, frame_cache_d
     durations = (config.duration_loss_weight * duration_loss(plan, demo, 0.1)
                  + config.duration_prior_weight * duration_prior_loss(plan, noweight.repertoire)
                  + config.segment_duration_weight * segment_duration_loss(plan, demo, config.segment_duration_log_std))
-    goals = config.segment_goal_weight * segment_goal_loss(plan, demo, 0.1, config.segment_goal_std_m)
+    goals = config.segment_goal_weight * segment_goal_loss(plan, demo, config.dt, config.segment_goal_std_m)
     torch.testing.assert_close(total, got + durations + goals)
     # And through forward: the same pairs give the identity loss for NoWeight.
     for policy in (noweight, weighted):

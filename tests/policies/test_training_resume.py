@@ -79,6 +79,7 @@ def test_a_training_killed_after_a_checkpoint_resumes_and_ends_as_the_uninterrup
     assert pipeline.saved_step(cut / "train") == STEPS
     log = (cut / "train.log").read_text()
     assert log.count("lerobot-train") >= 2 and "--resume=true" in log  # both invocations kept in one log
+    assert "Resuming data order at epoch" in log  # LeRobot went on from the checkpoint, not from step 0
     # LeRobot restores weights, optimizer, schedule, data order and RNG: the same end as without the cut
     expected, got = weights(whole / "train"), weights(cut / "train")
     assert expected.keys() == got.keys()
