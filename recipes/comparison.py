@@ -9,13 +9,15 @@ Stages (each skipped when its result is in --output, default outputs/comparison[
 interrupted run resumes where it stopped):
   1. datasets: the meta demos (25 per training object), the skills (6 per skill) and one one-shot
      demo per held-out object, collected into <output>/data, or the complete ones in --data DIR;
-  2. lerobot-train per method (METHODS: policy type, steps, batch size, flags), --train-jobs at a
-     time (each training uses one core), or --checkpoint METHOD=PATH to use a trained one; each
-     saves SAVES_PER_TRAINING checkpoints, and one cut short resumes from its last (--resume);
-  3. lerobot-eval per cell (method x condition): --episodes on seeds --seed.. with the env's
-     episode log (misplacement, stages reached, jerk); MiLa and MAML adapt on the one-shot demo,
-     the baselines get the env's privileged subtask and goal images; --eval-jobs cells at a time;
-  4. comparison.md (the paper's table per condition, per-subtask success, jerk, videos),
+  2. lerobot-train per method (METHODS: policy type, steps, batch size, flags), or --checkpoint
+     METHOD=PATH to use a trained one; each saves SAVES_PER_TRAINING checkpoints, and one cut
+     short resumes from its last (--resume); and lerobot-eval per cell (method x condition):
+     --episodes on seeds --seed.. with the env's episode log (misplacement, stages reached, jerk);
+     MiLa and MAML adapt on the one-shot demo, the baselines get the env's privileged subtask and
+     goal images. Trainings and cells share --jobs slots (recipes/schedule.py): the longest
+     trainings first, at most --train-jobs at a time, and a method's cells as soon as its
+     checkpoint exists, so a core that a lone training leaves free evaluates;
+  3. comparison.md (the paper's table per condition, per-subtask success, jerk, videos),
      comparison.json and comparison.png (recipes/comparison_report.py).
 """
 
@@ -23,7 +25,6 @@ from __future__ import annotations
 
 import argparse
 import json
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -31,7 +32,7 @@ from lerobot_mila import pipeline
 from lerobot_mila.data.collection.sidecar import read_sidecar
 from lerobot_mila.envs.episode_log import read_episode_log
 
-from recipes import comparison_report
+from recipes import comparison_report, schedule
 
 CONDITIONS = ("clean", "occlusion", "perturbation", "occlusion_perturbation")
 
@@ -44,19 +45,24 @@ class Method:
     batch_size: int
     args: tuple[str, ...] = ()
     why: str = ""
+    minutes: float = 0.0  # training wall time beside one other training here; the longest start first
 
 
 METHODS = {
-    "mila": Method("MiLa", "mila", 5607, 8, why="recipes.mila_targets' budget: 51 min alone on 2 cores"),
-    "mila_noweight": Method("MiLa-NoWeight", "mila_noweight", 5607, 8, why="MiLa's steps"),
-    "maml": Method("MAML", "maml", 4000, 8, why="17 min alone: 4 steps/s at batch 8 with 8 frames per segment"),
+    "mila": Method("MiLa", "mila", 5607, 8, why="recipes.mila_targets' budget: 51 min alone on 2 cores",
+                   minutes=58),
+    "mila_noweight": Method("MiLa-NoWeight", "mila_noweight", 5607, 8, why="MiLa's steps", minutes=58),
+    "maml": Method("MAML", "maml", 4000, 8, why="17 min alone: 4 steps/s at batch 8 with 8 frames per segment",
+                   minutes=30),
     "gcbc": Method("GCBC", "gcbc", 6000, 32,
-                   why="14 min; 4.4 passes over the 43,730 frames, the training action error 1.1 cm at the end"),
+                   why="14 min; 4.4 passes over the 43,730 frames, the training action error 1.1 cm at the end",
+                   minutes=26),
     "act": Method("ACT (LeRobot, reference)", "act", 6000, 8, (
         "--policy.pretrained_backbone_weights=null", "--policy.chunk_size=20", "--policy.n_action_steps=10",
         "--policy.dim_model=256", "--policy.dim_feedforward=1024", "--policy.optimizer_lr=1e-4",
         "--policy.optimizer_lr_backbone=1e-4",
-    ), why="no downloaded weights; a smaller transformer and 2 s chunks for 64 px frames and 10 s demos"),
+    ), why="no downloaded weights; a smaller transformer and 2 s chunks for 64 px frames and 10 s demos",
+       minutes=77),
 }
 QUICK_STEPS = 10
 SAVES_PER_TRAINING = 5  # a training cut short (a session's end) resumes from the last of these
@@ -155,8 +161,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--episode-length", type=int, default=None, help="env time limit in steps (300; quick 120)")
     parser.add_argument("--seed", type=int, default=1000, help="first evaluation seed")
     parser.add_argument("--train-seed", type=int, default=1000, help="lerobot-train --seed")
-    parser.add_argument("--train-jobs", type=int, default=2, help="trainings at a time (each uses one core)")
-    parser.add_argument("--eval-jobs", type=int, default=3, help="evaluation cells at a time")
+    parser.add_argument("--jobs", type=int, default=3, help="trainings and evaluation cells at a time")
+    parser.add_argument("--train-jobs", type=int, default=2, help="of those, trainings at a time (each uses one core)")
     parser.add_argument("--workers", type=int, default=None, help="collection workers")
     args = parser.parse_args(argv)
     for name, (full, small) in {"episodes": (50, 2), "meta_episodes": (25, 2), "object_stride": (1, 6),
@@ -169,25 +175,23 @@ def main(argv: list[str] | None = None) -> int:
     datasets = datasets_for(args)
     clock = pipeline.StageClock()
 
-    clock.stage("1/4 datasets")
+    clock.stage("1/3 datasets")
     pipeline.ensure_datasets(datasets.all(), workers=args.workers)
 
-    to_train = [m for m in args.methods if m not in given]
-    clock.stage(f"2/4 lerobot-train of {len(to_train)} method(s), {args.train_jobs} at a time")
-    checkpoints = dict(given)
-    with ThreadPoolExecutor(max(1, args.train_jobs)) as pool:  # the work is in lerobot-train subprocesses
-        futures = {m: pool.submit(train_method, m, datasets, args, k % max(1, args.train_jobs))
-                   for k, m in enumerate(to_train)}
-        checkpoints.update({m: f.result() for m, f in futures.items()})
-
+    to_train = sorted((m for m in args.methods if m not in given), key=lambda m: -METHODS[m].minutes)
     cells = [(m, c) for m in args.methods for c in args.conditions]
-    clock.stage(f"3/4 lerobot-eval of {len(cells)} cells, {args.eval_jobs} at a time")
-    with ThreadPoolExecutor(max(1, args.eval_jobs)) as pool:
-        futures = [pool.submit(evaluate_cell, m, checkpoints[m], c, datasets, args, k % max(1, args.eval_jobs))
-                   for k, (m, c) in enumerate(cells)]
-        results = [f.result() for f in futures]
+    clock.stage(f"2/3 lerobot-train of {len(to_train)} method(s) and lerobot-eval of {len(cells)} cells, "
+                f"{args.jobs} at a time (at most {args.train_jobs} trainings)")
 
-    clock.stage("4/4 report")
+    def evaluations(method: str, checkpoint: Path) -> list:
+        return [lambda slot, c=c: evaluate_cell(method, checkpoint, c, datasets, args, slot) for c in args.conditions]
+
+    checkpoints, evaluated = schedule.train_then_evaluate(
+        {m: lambda slot, m=m: train_method(m, datasets, args, slot) for m in to_train}, evaluations,
+        trained=given, jobs=args.jobs, train_jobs=args.train_jobs)
+    results = [cell for m in args.methods for cell in evaluated[m]]
+
+    clock.stage("3/3 report")
     trainings = {m: comparison_report.training_info(args.output / m / "train", checkpoints[m]) for m in args.methods}
     text = comparison_report.markdown(results, trainings, METHODS, args)
     (args.output / "comparison.md").write_text(text)
