@@ -29,6 +29,9 @@ COLOURS = {
 }
 # The Robotiq 2F-85 opens to 85 mm, but its pads close on an arc: measured in this scene, wider
 # objects (boxes across the fingers, spheres) squeeze out of the grasp. Keep to what it holds.
+# Near the limit the first grasp often slips (the expert then grasps again): single grasps in the
+# expert's clean episodes, session 9, were 24/24 for boxes and cylinders at 0.020, 21/24 and 22/24
+# at 0.021, 6/12 and 15/24 at 0.022; spheres held at 0.022 (12/12). test.yaml stays at 0.020.
 MAX_GRASP_HALF_WIDTH = 0.022
 MIN_HALF_SIZE = 0.010
 BUILTIN_SETS = ("train", "test")
