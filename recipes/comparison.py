@@ -2,7 +2,7 @@
 and LeRobot's ACT as a reference beyond the paper, trained by lerobot-train on the same demos and
 evaluated by lerobot-eval on the held-out objects under four conditions.
 
-    python -m recipes.comparison            # full: about 4 h on 2 cores
+    python -m recipes.comparison            # full: about 3 h 50 on 2 cores (session 9 estimate)
     python -m recipes.comparison --quick    # tiny, the same code path (about 15 min)
 
 Stages (each skipped when its result is in --output, default outputs/comparison[_quick], so an
