@@ -18,7 +18,7 @@ from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import Future, wait
 from typing import Any
 
-_TRAINING, _EVALUATION = 0, 1  # queue priorities: a lower number is taken first
+_TRAINING, _EVALUATION, _STOP = 0, 1, 2  # queue priorities: a lower number is taken first
 
 
 def train_then_evaluate(
@@ -67,14 +67,17 @@ def train_then_evaluate(
             release_evaluations(method)
     for _ in range(min(train_jobs, len(waiting))):
         start_next_training()
-    # A job submits its followers before it ends, so once every future seen is done and no new
-    # one appeared, nothing is left to run.
+    def submitted() -> list[Future]:
+        return training_futures + [f for fs in cell_futures.values() for f in fs]
+
+    # A job submits its followers (the next training, its cells) before it ends, so once every
+    # future seen is done and no new one appeared, nothing is left to run.
     while True:
         with lock:
-            seen = training_futures + [f for fs in cell_futures.values() for f in fs]
+            seen = submitted()
         wait(seen)
         with lock:
-            if len(seen) == len(training_futures) + sum(map(len, cell_futures.values())) and not waiting:
+            if len(submitted()) == len(seen):
                 break
     pool.shutdown()
     for future in seen:
@@ -112,6 +115,6 @@ class _PriorityPool:
 
     def shutdown(self) -> None:
         for _ in self._workers:
-            self._queue.put((2, next(self._order), None, None))
+            self._queue.put((_STOP, next(self._order), None, None))
         for worker in self._workers:
             worker.join()

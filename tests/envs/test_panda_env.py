@@ -198,6 +198,9 @@ def test_object_sets(tmp_path):
     combos = lambda objs: {(o.shape, o.rgb) for o in objs}  # noqa: E731
     assert not combos(train) & combos(test), "held-out shape/colour combinations must not appear in training"
     assert len({(o.shape, o.size, o.rgb, o.mass) for o in train}) == len(train)
+    # Held-out objects keep to what one grasp holds (test.yaml): boxes by half_y, the rest by radius.
+    across_fingers = [o.size[1] if o.shape == "box" else o.size[0] for o in test]
+    assert max(across_fingers) <= 0.020
 
     custom = tmp_path / "mine.yaml"
     custom.write_text("- {name: grey puck, shape: cylinder, size: [0.02, 0.012], colour: grey, mass: 0.05}\n")
