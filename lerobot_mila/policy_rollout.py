@@ -43,6 +43,7 @@ class PolicyEpisode:
     plans: list[Plan] = field(default_factory=list)
     select_action_s: np.ndarray | None = None  # (T,) wall time of policy.select_action per step
     glance: np.ndarray | None = None  # (T,) bool: the step read the image (a new plan)
+    waiting: np.ndarray | None = None  # (T,) bool: a due glance waited for a clear view
     success: bool = False
     misplaced: bool = False
     failure_reason: str | None = None
@@ -113,7 +114,7 @@ def run_policy_episode(loaded: LoadedPolicy, env, seed: int, max_steps: int = 30
     dt = float(policy.config.dt)
     policy.reset()
     observation, info = env.reset(seed=seed)
-    ee, skills, plans, seconds, glances = [], [], [], [], []
+    ee, skills, plans, seconds, glances, waiting = [], [], [], [], [], []
     last_goal = None
     done, step = False, 0
     while not done and step < max_steps:
@@ -127,6 +128,7 @@ def run_policy_episode(loaded: LoadedPolicy, env, seed: int, max_steps: int = 30
         seconds.append(time.perf_counter() - started)
         row = executor.rows[0]
         glances.append(row.goal is not last_goal)
+        waiting.append(row.waited > 0)
         if glances[-1]:  # a glance: a new plan
             last_goal = row.goal
             times = torch.arange(0.0, row.duration + dt / 2, dt, dtype=torch.float64)
@@ -145,5 +147,6 @@ def run_policy_episode(loaded: LoadedPolicy, env, seed: int, max_steps: int = 30
     return PolicyEpisode(seed=seed, variant=variant, object_name=info.get("object", ""),
                          dt=dt, ee_path=np.array(ee), skills=np.array(skills), plans=plans,
                          select_action_s=np.array(seconds), glance=np.array(glances, dtype=bool),
+                         waiting=np.array(waiting, dtype=bool),
                          success=bool(info.get("is_success")), misplaced=bool(info.get("misplaced")),
                          failure_reason=info.get("failure_reason"), final_stage=int(info.get("stage", 0)))

@@ -103,6 +103,7 @@ def in_process_pass(checkpoint: Path, datasets: pipeline.Datasets, variant: str,
     # the first time a task is seen) are what the latency is about.
     result = {"seeds": seeds, "success": [e.success for e in episodes], "misplaced": [e.misplaced for e in episodes],
               "failure_reason": [e.failure_reason for e in episodes], "final_stage": [e.final_stage for e in episodes],
+              "waited_s": [float(e.waiting.sum() * e.dt) for e in episodes],
               "latency": latency_ms(episodes)}
     path.write_text(json.dumps(result, indent=1))
     return result
@@ -116,6 +117,9 @@ def evaluate_variant(checkpoint: Path, datasets: pipeline.Datasets, variant: str
     replay = in_process_pass(checkpoint, datasets, variant, summary["seeds"], args, output)
     row = pipeline.variant_row(variant, summary, replay["misplaced"])
     row["latency"] = replay["latency"]
+    waited = replay.get("waited_s")  # an older replay file has no waits
+    row["glance_waits"] = None if waited is None else {"episodes": sum(w > 0 for w in waited),
+                                                       "total_s": float(sum(waited))}
     row["agreement"] = sum(a == b for a, b in zip(summary["per_episode_success"], replay["success"], strict=True))
     row["videos"] = summary["video_paths"][:2]
     # Where the failed episodes of the replay stopped (an older replay file has no stages).
@@ -155,6 +159,11 @@ def report(rows: list[dict], bench: dict, train_info: dict, args) -> str:
         if lat:
             lines.append(f"- select_action, {row['variant']}: {lat['glance_ms']:.1f} ms at a glance step "
                          f"({lat['glance_steps']} steps), {lat['plain_ms']:.2f} ms at a plain step ({lat['plain_steps']})")
+    for row in rows:
+        waits = row.get("glance_waits")
+        if waits and waits["episodes"]:
+            lines.append(f"- {row['variant']}: in {waits['episodes']} episodes a glance waited for a clear view "
+                         f"({waits['total_s']:.1f} s in all)")
     for row in rows:
         if row.get("failures_by_stage"):
             counts = ", ".join(f"{name} {n}" for name, n in row["failures_by_stage"].items())

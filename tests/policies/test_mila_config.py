@@ -34,6 +34,8 @@ def test_default_skills_are_the_demonstrators_primitives_in_order():
     (dict(segment_goal_weight=1.0, segment_duration_weight=0.0, eq6_timing="predicted"),
      "--policy.segment_duration_weight"),  # the goal fit needs the segmentation
     (dict(optimizer_lr_end=1e-2), "--policy.optimizer_lr_end"),
+    (dict(clear_view_wait_s=-1.0), "--policy.clear_view_wait_s"),
+    (dict(clear_view_max_unseen=0.0), "--policy.clear_view_max_unseen"),
 ])
 def test_bad_values_name_their_flag(values, flag):
     with pytest.raises(ValueError, match=flag):

@@ -20,6 +20,7 @@ from torch.func import functional_call
 from lerobot.policies.pretrained import PreTrainedPolicy
 
 from lerobot_mila.policies.dataset_files import check_feature, open_dataset_meta
+from lerobot_mila.policies.clear_view import SceneColours
 from lerobot_mila.policies.encoder import resize_images
 
 from .configuration_mila import MilaConfig, MilaNoWeightConfig
@@ -72,6 +73,7 @@ class MilaPolicy(PreTrainedPolicy):
         self._adapted: dict[str, dict[str, Tensor]] = {}
         self._adaptation_index: EpisodeIndex | None = None
         self._warned_tasks: set[str] = set()
+        self._colours: SceneColours | None = None
 
     # ------------------------------------------------------------------ loading
 
@@ -177,9 +179,13 @@ class MilaPolicy(PreTrainedPolicy):
         for row in range(batch_size):
             skill = self.executor.next_skill_needed(row)
             if skill is not None:
-                # The only place an image is read: one glance per subtask.
+                # The only place an image is read: one glance per subtask, once the view is clear.
                 image = batch[config.image_key]
                 image = image.unsqueeze(0) if image.ndim == 3 else image
+                waited = self.executor.rows[row].waited
+                if waited < config.clear_view_wait_s - 1e-9 and self.view_covered(image[row : row + 1]):
+                    actions.append(self.executor.hold(row, positions[row]))
+                    continue
                 params = self.params_for_task(str(tasks[row]))
                 goal, duration = self.glance(image[row : row + 1], skill, positions[row : row + 1], params)
                 self.executor.set_plan(row, skill, positions[row], goal[0], float(duration[0]))
@@ -191,6 +197,22 @@ class MilaPolicy(PreTrainedPolicy):
         image = resize_images(image.detach().float().cpu(), self.config.image_size)
         params = self._params() if params is None else params
         return functional_call(self.net, params, (image, skill, start.float(), self.repertoire.duration_mean[skill]))
+
+    def view_covered(self, image: Tensor) -> bool:
+        """True when something covers the camera's view (policies/clear_view.py); always False
+        without a one-shot dataset, whose frames say what a clear view looks like."""
+        colours = self._scene_colours()
+        if colours is None:
+            return False
+        image = resize_images(image.detach().float().cpu(), self.config.image_size)
+        return colours.unseen_share(image) > self.config.clear_view_max_unseen
+
+    def _scene_colours(self) -> SceneColours | None:
+        if self.config.clear_view_wait_s <= 0 or not self.config.adaptation_repo_id:
+            return None
+        if self._colours is None:
+            self._colours = SceneColours(self._adaptation_episodes().frames)
+        return self._colours
 
     # ------------------------------------------------------------------ one-shot adaptation
 

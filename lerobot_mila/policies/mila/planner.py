@@ -18,7 +18,8 @@ A skill runs for tau and then ends as soon as the arm is within `goal_tolerance_
 `max_overrun_s` after tau at the latest: the arm tracks the DMP with some lag, and closing the
 gripper a centimetre above the object misses it); it then holds its goal with the skill's
 end-of-skill gripper command for a settle time (the gripper closes on the object / opens above
-the basket), then the next glance.
+the basket), then the next glance. A due glance waits while the camera's view is covered
+(`hold`; the policy decides, policies/clear_view.py), for a bounded time.
 """
 
 from __future__ import annotations
@@ -41,6 +42,7 @@ class RowState:
     command: torch.Tensor | None = None  # the DMP's own state: the commanded point and its velocity
     command_velocity: torch.Tensor | None = None
     ended_at: float | None = None  # elapsed time when the skill ended (gripper switched)
+    waited: float = 0.0  # seconds the due glance has waited for a clear view
 
 
 class SubtaskExecutor:
@@ -76,6 +78,17 @@ class SubtaskExecutor:
         state.skill, state.elapsed, state.z, state.ended_at = int(skill), 0.0, 0.0, None
         state.start, state.goal, state.duration = start.detach().double(), goal.detach().double(), float(duration)
         state.command, state.command_velocity = None, None
+        state.waited = 0.0
+
+    def hold(self, row: int, position: torch.Tensor) -> torch.Tensor:
+        """The action while a due glance waits for a clear view: the ended skill goes on holding
+        its goal with its end-of-skill gripper; before the first glance the arm stays where it is."""
+        state = self.rows[row]
+        state.waited += self.dt
+        if state.skill < 0:
+            gripper = self.repertoire.specs[0].gripper_during
+            return torch.cat([position.detach().double(), torch.tensor([gripper], dtype=torch.float64)])
+        return self.act(row, position)
 
     def act(self, row: int, position: torch.Tensor) -> torch.Tensor:
         """Action (4,) = the DMP's next commanded xyz, gripper of the skill; `position` is the
