@@ -11,10 +11,12 @@ from torch import Tensor
 Params = dict[str, Tensor]
 
 
-def gradient_steps(loss_of: Callable[[Params], Tensor], params: Params, names: list[str], lr: float, steps: int,
-                   create_graph: bool) -> tuple[Params, list[float]]:
+def gradient_steps(loss_of: Callable[[Params], Tensor], params: Params, names: list[str], lr: float | Params,
+                   steps: int, create_graph: bool) -> tuple[Params, list[float]]:
     """`steps` steps of size `lr` on the parameters `names`; the adapted parameters and the loss
-    before each step. With create_graph the result stays a function of the given parameters."""
+    before each step. With create_graph the result stays a function of the given parameters.
+    `lr` is one number, or per name a tensor of the parameter's shape (Meta-SGD's learned step
+    sizes, which then get the outer gradient whatever create_graph is)."""
     losses = []
     for _ in range(steps):
         loss = loss_of(params)
@@ -24,6 +26,7 @@ def gradient_steps(loss_of: Callable[[Params], Tensor], params: Params, names: l
         for name, grad in zip(names, grads, strict=True):
             if grad is not None:
                 # First order: the step's value is kept, its dependence on the parameters is not.
-                updated[name] = params[name] - lr * (grad if create_graph else grad.detach())
+                step = lr[name] if isinstance(lr, dict) else lr
+                updated[name] = params[name] - step * (grad if create_graph else grad.detach())
         params = updated
     return params, losses

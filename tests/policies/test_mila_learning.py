@@ -182,6 +182,37 @@ def test_every_parameter_gets_a_gradient(policy_datasets, frame_cache_dir, first
     assert not any(p.requires_grad for p in policy.repertoire.parameters())
 
 
+def test_learned_inner_step_sizes_start_at_inner_lr_and_are_meta_trained(policy_datasets, frame_cache_dir, tmp_path):
+    """Meta-SGD (--policy.learn_inner_lr): one step size per adapted element, trained by the
+    outer loss and saved with the checkpoint."""
+    from lerobot_mila.policies.mila.modeling_mila import MilaPolicy
+
+    learned = make_training_policy(policy_datasets, frame_cache_dir, learn_inner_lr=True, seed=2)
+    plain = make_training_policy(policy_datasets, frame_cache_dir, seed=2)
+    names = plain.net.inner_parameter_names(plain.config.adapt_scope)
+    assert learned.net.inner_parameter_names(learned.config.adapt_scope) == names
+    sizes = learned.net.inner_learning_rates(dict(learned.net.named_parameters()), names)
+    assert sorted(sizes) == sorted(names)
+    # At the start every step size is inner_lr: the inner step is MAML's.
+    demo = plain.episodes.demo(plain.episodes.episodes[0])
+    steps = [adapt(p.net, dict(p.net.named_parameters()), p.repertoire, demo, p.config, steps=1, create_graph=False)[0]
+             for p in (learned, plain)]
+    for name in names:
+        torch.testing.assert_close(steps[0][name], steps[1][name])
+    loss, _ = learned.forward(frame_batch(learned, [0, 2]))
+    loss.backward()
+    idle = [n for n, p in learned.net.inner_log_lr.named_parameters() if p.grad is None or float(p.grad.abs().sum()) == 0]
+    assert not idle, f"no outer gradient for the step sizes {idle}"
+    with torch.no_grad():
+        for p in learned.net.inner_log_lr.parameters():
+            p.add_(0.5)  # as training would move them
+    learned.save_pretrained(tmp_path / "checkpoint")
+    loaded = MilaPolicy.from_pretrained(tmp_path / "checkpoint")
+    for (name, p), (_, q) in zip(learned.net.inner_log_lr.named_parameters(), loaded.net.inner_log_lr.named_parameters(),
+                                 strict=True):
+        torch.testing.assert_close(p, q, msg=name)
+
+
 def test_second_order_differs_from_first_order(policy_datasets, frame_cache_dir):
     grads = []
     for first_order in (False, True):

@@ -96,6 +96,11 @@ class MilaConfig(PluginTrainingPresets, PreTrainedConfig):
     inner_lr: float = 0.003
     """On a fresh network one inner step on a test demo took Eq. 6 from 31.8 to 17.3 at 0.003; at
     0.01 to 43.3 and at 0.1 to 91.7 (the durations ran to their bound)."""
+    learn_inner_lr: bool = False
+    """Meta-SGD (Li et al. 2017): every element of the adapted parameters gets its own inner step
+    size, starting at inner_lr and meta-learned by the outer loss, so one step can move, say, the
+    goal's height more than its lateral position. Saved in the checkpoint; off keeps MAML's one
+    inner_lr."""
     inner_steps: int = 1
     first_order: bool = False
     """First-order MAML: cheaper, but the goal-image embedding (used only by the inner step)

@@ -28,7 +28,8 @@ from lerobot_mila.policies.encoder import make_encoder
 class HighLevelPolicy(nn.Module):
     def __init__(self, n_skills: int, image_size: int, channels: list[int], embedding_dim: int, hidden_dim: int,
                  workspace_low: list[float], workspace_high: list[float], max_duration_factor: float,
-                 encoder: str = "keypoints", keypoints: int = 32):
+                 encoder: str = "keypoints", keypoints: int = 32, learned_inner_lr: float | None = None,
+                 adapt_scope: str = "head"):
         super().__init__()
         self.n_skills = n_skills
         self.encoder = make_encoder(encoder, channels, embedding_dim, image_size, keypoints)
@@ -55,11 +56,25 @@ class HighLevelPolicy(nn.Module):
             for last in (self.head[-1], self.duration_head[-1]):
                 last.weight.mul_(0.1)
                 last.bias.zero_()
+        # Meta-SGD: a learned log step size per element of every adapted parameter, starting at
+        # learned_inner_lr; None keeps MAML's single inner learning rate (and no such parameters).
+        self.inner_log_lr = nn.ParameterDict()
+        if learned_inner_lr is not None:
+            for name in self.inner_parameter_names(adapt_scope):
+                value = self.get_parameter(name)
+                self.inner_log_lr[_lr_key(name)] = nn.Parameter(torch.full_like(value, math.log(learned_inner_lr)))
 
     def inner_parameter_names(self, scope: str) -> list[str]:
         """Parameters a MAML inner step adapts. z0 never: the inner step sees a goal image."""
-        names = [n for n, _ in self.named_parameters() if n != "z0"]
+        names = [n for n, _ in self.named_parameters() if n != "z0" and not n.startswith("inner_log_lr.")]
         return names if scope == "all" else [n for n in names if n.startswith(("head.", "duration_head."))]
+
+    def inner_learning_rates(self, params: dict[str, torch.Tensor], names: list[str]) -> dict[str, torch.Tensor] | None:
+        """Meta-SGD's step sizes of `names`, read from `params` (so that they are trained through
+        the outer loss), or None when the network has none."""
+        if not len(self.inner_log_lr):
+            return None
+        return {name: params[f"inner_log_lr.{_lr_key(name)}"].exp() for name in names}
 
     def forward(self, image: torch.Tensor, skill: int, start: torch.Tensor, duration_prior: torch.Tensor,
                 goal_image: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
@@ -85,3 +100,7 @@ class HighLevelPolicy(nn.Module):
         out = self.duration_head(torch.cat([inputs, displacement], dim=-1))[:, 0]
         duration = duration_prior * torch.exp(self.log_duration_range * torch.tanh(out))
         return goal_position, duration
+
+
+def _lr_key(name: str) -> str:
+    return name.replace(".", "__")  # ParameterDict keys cannot hold dots

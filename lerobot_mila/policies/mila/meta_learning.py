@@ -147,9 +147,11 @@ def adapt(net: HighLevelPolicy, params: Params, repertoire, demo: Demo, config, 
           create_graph: bool) -> tuple[Params, list[float]]:
     """Inner MAML steps on `demo` (with its goal image). Returns the adapted parameters and the
     inner loss before each step."""
+    names = net.inner_parameter_names(config.adapt_scope)
+    learned = net.inner_learning_rates(params, names)
     return gradient_steps(
         lambda p: demo_loss(net, p, repertoire, demo, config, use_goal_image=True)[0], params,
-        net.inner_parameter_names(config.adapt_scope), config.inner_lr, steps, create_graph)
+        names, config.inner_lr if learned is None else learned, steps, create_graph)
 
 
 def goal_errors(plan: Plan, demo: Demo, dt: float) -> torch.Tensor:

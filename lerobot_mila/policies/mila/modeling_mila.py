@@ -60,6 +60,7 @@ class MilaPolicy(PreTrainedPolicy):
             embedding_dim=config.embedding_dim, hidden_dim=config.head_hidden_dim,
             workspace_low=list(config.workspace_low), workspace_high=list(config.workspace_high),
             max_duration_factor=config.max_duration_factor, encoder=config.encoder, keypoints=config.encoder_keypoints,
+            learned_inner_lr=config.inner_lr if config.learn_inner_lr else None, adapt_scope=config.adapt_scope,
         )
         self.episodes: EpisodeIndex | None = None
         if dataset_meta is not None:
