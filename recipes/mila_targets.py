@@ -161,9 +161,9 @@ def report(rows: list[dict], bench: dict, train_info: dict, args) -> str:
                          f"({lat['glance_steps']} steps), {lat['plain_ms']:.2f} ms at a plain step ({lat['plain_steps']})")
     for row in rows:
         waits = row.get("glance_waits")
-        if waits and waits["episodes"]:
-            lines.append(f"- {row['variant']}: in {waits['episodes']} episodes a glance waited for a clear view "
-                         f"({waits['total_s']:.1f} s in all)")
+        if waits is not None:
+            lines.append(f"- {row['variant']}: in {waits['episodes']} of {row['episodes']} episodes a glance waited "
+                         f"for a clear view ({waits['total_s']:.1f} s in all)")
     for row in rows:
         if row.get("failures_by_stage"):
             counts = ", ".join(f"{name} {n}" for name, n in row["failures_by_stage"].items())
