@@ -7,15 +7,16 @@ object. `SceneColours` keeps which colours (quantised to `bits` per channel) cle
 scene hold; a view in which more than a small share of the pixels has a colour no clean frame
 had is taken as covered.
 
+A pixel counts only when its four neighbours are unseen too (`unseen_share` says why).
 Measured on the benchmark (`bits=5`, 64 px; the colours of the recipe's one-shot dataset, 6
-episodes decoded from its videos; the expert's episodes on the 50 evaluation seeds in the clean
-and the occlusion variants, 10226 frames; the forearm's true share of each view found by
-rendering the frame again with the forearm parked): in the 9246 frames the forearm did not
-touch, at most 0.76% of the pixels had an unseen colour. In all 976 frames where it covered 5%
-of the view or more, at least 4.5% did (median 16% where it covered 15-30%, 52% where it
-covered most of it); of the 20 frames where it covered less than 5%, 9 were flagged. The limit
-of the share is the config's `clear_view_max_unseen` (2%). With every colour seen once counting
-(`min_share=0`) or 4 bits, 12 of 81 frames covered 15-30% went unflagged in a 20-seed check.
+episodes decoded from its videos; the expert's episodes on 20 evaluation seeds in the clean and
+the occlusion variants, 3947 frames; the forearm's true share of each view found by rendering the
+frame again with the forearm parked): in the frames the forearm did not touch, at most 0.1% of
+the pixels counted; every one of the 308 frames where it covered 5% of the view or more was
+above the limit, `clear_view_max_unseen` (0.5%). Without the neighbour rule, on 50 seeds, clear
+frames reached 0.76% and covered ones fell to 4.5%; with the rule and the 0.5% limit, no frame
+of the 20 seeds is judged otherwise than without it at 2%. Colours seen once only
+(`min_share=0`) made 12 of 81 frames covered 15-30% look clear.
 
 What it cannot see: an occluder with the colours of the scene.
 """
@@ -47,6 +48,11 @@ class SceneColours:
 
     def unseen_share(self, image: torch.Tensor) -> float:
         """Share of the pixels of `image` ((3, H, W) or (1, 3, H, W), floats in [0, 1]) whose colour
-        no clean frame had."""
+        no clean frame had, and neither had that of any of their four neighbours. Why the
+        neighbours: resampling an image to the policy's size blends colours along every edge, in
+        lines one pixel wide (2% of a 32 px view when the env renders at 48 or 64 px), while
+        anything that covers the camera is a solid patch."""
         pixels = (image.detach().float().cpu().clamp(0, 1) * 255).round().to(torch.uint8).numpy()
-        return float((~self.seen[self._bins(pixels)]).mean())
+        unseen = ~self.seen[self._bins(pixels)].reshape(pixels.shape[-2:])
+        solid = (unseen[1:-1, 1:-1] & unseen[:-2, 1:-1] & unseen[2:, 1:-1] & unseen[1:-1, :-2] & unseen[1:-1, 2:])
+        return float(solid.sum() / unseen.size)

@@ -9,6 +9,7 @@ from policy_datasets import ONESHOT_REPO
 
 from lerobot_mila.envs import MilaPandaEnv
 from lerobot_mila.envs.disturbances import OcclusionPass
+from lerobot_mila.envs.objects import load_object_set
 from lerobot_mila.envs.scene import TOP_CAMERA_POS
 from lerobot_mila.policies.clear_view import SceneColours
 
@@ -22,9 +23,12 @@ def test_scene_colours_count_the_pixels_of_colours_no_clean_frame_had():
     colours = SceneColours(frames)
     image = torch.from_numpy(frames[0].copy()).float() / 255
     assert colours.unseen_share(image) == 0.0
-    image[:, :4, :8] = torch.tensor([0.1, 0.9, 0.1]).view(3, 1, 1)  # a green patch, 32 of 256 pixels
-    assert colours.unseen_share(image) == pytest.approx(32 / 256)
-    assert colours.unseen_share(image.unsqueeze(0)) == pytest.approx(32 / 256)
+    image[:, 2:6, 2:10] = torch.tensor([0.1, 0.9, 0.1]).view(3, 1, 1)  # a green patch of 4 x 8 pixels
+    # Its 2 x 6 inner pixels count (each has its four neighbours in the patch), not its rim.
+    assert colours.unseen_share(image) == pytest.approx(12 / 256)
+    assert colours.unseen_share(image.unsqueeze(0)) == pytest.approx(12 / 256)
+    image[:, 12, :] = torch.tensor([0.1, 0.9, 0.1]).view(3, 1)  # a line one pixel wide: an edge, not a cover
+    assert colours.unseen_share(image) == pytest.approx(12 / 256)
     with pytest.raises(ValueError, match="bits per channel"):
         SceneColours(frames, bits=0)
 
@@ -41,7 +45,8 @@ def run_under_a_pass(policy, seed: int, occlusion: OcclusionPass, steps: int):
     the executor had planned a skill, and the end-effector position."""
     env = MilaPandaEnv(task="occlusion", object_set="test", image_height=IMAGE, image_width=IMAGE, episode_length=100)
     try:
-        obs, _ = env.reset(seed=seed)
+        # The one-shot demo's object: a task without a demo never waits (its colours are unknown).
+        obs, _ = env.reset(seed=seed, options={"object": load_object_set("test")[0].name})
         env._occlusion.passes = [occlusion]
         obs, *_ = env.step(np.concatenate([obs["agent_pos"][8:11], [0.0]]))  # render the view with the pass
         planned, positions, covered = [], [], []
@@ -51,7 +56,7 @@ def run_under_a_pass(policy, seed: int, occlusion: OcclusionPass, steps: int):
                 image = torch.from_numpy(obs["pixels"]["top"]).permute(2, 0, 1).float().div(255).unsqueeze(0)
                 batch = {"observation.images.top": image, "task": [env.task_description],
                          "observation.state": torch.from_numpy(obs["agent_pos"]).unsqueeze(0)}
-                covered.append(policy.view_covered(image))
+                covered.append(policy.view_covered(image, env.task_description))
                 action = policy.select_action(batch)
                 planned.append(policy.executor.rows[0].skill >= 0)
                 positions.append(obs["agent_pos"][8:11].copy())
@@ -94,9 +99,16 @@ def test_without_a_one_shot_dataset_a_glance_never_waits(training_policy):
     assert not covered.any() and planned.all()
 
 
+def test_a_task_without_a_one_shot_demo_never_waits(seeing_policy, policy_datasets):
+    image = torch.zeros(1, 3, IMAGE, IMAGE)  # black: no colour of the scene
+    assert seeing_policy.view_covered(image, policy_datasets.oneshot_records[0].task)
+    assert not seeing_policy.view_covered(image, policy_datasets.train_records[0].task)
+
+
 def test_clear_views_of_other_scenes_are_not_taken_as_covered(seeing_policy, policy_datasets):
     """Frames rendered for other objects and layouts than the one-shot demo's, never covered."""
+    task = policy_datasets.oneshot_records[0].task  # as if they were views of the one-shot task's scene
     for record in policy_datasets.train_records:
-        shares = [seeing_policy.view_covered(torch.from_numpy(f).permute(2, 0, 1).float().div(255).unsqueeze(0))
+        shares = [seeing_policy.view_covered(torch.from_numpy(f).permute(2, 0, 1).float().div(255).unsqueeze(0), task)
                   for f in record.frames]
         assert not any(shares), f"{record.object_name}: {sum(shares)} of {len(shares)} clear frames taken as covered"

@@ -188,12 +188,13 @@ class MilaConfig(PluginTrainingPresets, PreTrainedConfig):
     """A glance that is due waits, the arm holding still, while the camera's view is covered
     (policies/clear_view.py), for at most this long, and then glances anyway; 0 never waits. Why
     4 s: the benchmark's forearm covers the view for 1-3 s plus half a second in and half a
-    second out. A clear view is judged by the colours of the one-shot dataset's frames, so
-    without --policy.adaptation_repo_id a glance never waits."""
-    clear_view_max_unseen: float = 0.02
-    """The view counts as covered when more than this share of its pixels has a colour that no
-    frame of the one-shot dataset has (measured on the 50 evaluation seeds: at most 0.0076 in
-    clear views, at least 0.045 in every view the forearm covered by 5% or more)."""
+    second out. A clear view is judged by the colours of the one-shot dataset's frames, so a
+    glance never waits without --policy.adaptation_repo_id, nor for a task without a demo there
+    (its object's colours are unknown)."""
+    clear_view_max_unseen: float = 0.005
+    """The view counts as covered when more than this share of its pixels (in solid patches) has
+    a colour that no frame of the one-shot dataset has (policies/clear_view.py has the
+    measurements: at most 0.001 in clear views of the benchmark)."""
 
     # ------------------------------------------------------------------ training
     optimizer_lr: float = 1e-3

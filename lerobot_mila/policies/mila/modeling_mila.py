@@ -184,7 +184,7 @@ class MilaPolicy(PreTrainedPolicy):
                 image = batch[config.image_key]
                 image = image.unsqueeze(0) if image.ndim == 3 else image
                 waited = self.executor.rows[row].waited
-                if waited < config.clear_view_wait_s - 1e-9 and self.view_covered(image[row : row + 1]):
+                if waited < config.clear_view_wait_s - 1e-9 and self.view_covered(image[row : row + 1], str(tasks[row])):
                     actions.append(self.executor.hold(row, positions[row]))
                     continue
                 params = self.params_for_task(str(tasks[row]))
@@ -199,11 +199,12 @@ class MilaPolicy(PreTrainedPolicy):
         params = self._params() if params is None else params
         return functional_call(self.net, params, (image, skill, start.float(), self.repertoire.duration_mean[skill]))
 
-    def view_covered(self, image: Tensor) -> bool:
+    def view_covered(self, image: Tensor, task: str) -> bool:
         """True when something covers the camera's view (policies/clear_view.py); always False
-        without a one-shot dataset, whose frames say what a clear view looks like."""
+        without a one-shot demo of `task`: the one-shot frames say what a clear view of the scene
+        looks like, and without a demo the object's colours are not among them."""
         colours = self._scene_colours()
-        if colours is None:
+        if colours is None or not self._adaptation_episodes().episodes_of_task(task):
             return False
         image = resize_images(image.detach().float().cpu(), self.config.image_size)
         return colours.unseen_share(image) > self.config.clear_view_max_unseen
