@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 import torch
-from policy_datasets import TRAIN_REPO, dataset_meta
+from policy_datasets import TRAIN_REPO, dataset_meta, policy_input
 
 SIZE = 32
 
@@ -34,13 +34,10 @@ def training_batches(root, batch_size: int, seed: int = 0):
 
 def privileged_batch(record, step: int, goal_images: np.ndarray) -> dict:
     """One observation as lerobot-eval hands it over with --env.privileged=true."""
-    image = torch.from_numpy(record.frames[step]).permute(2, 0, 1).float().div(255.0).unsqueeze(0)
     return {
-        "observation.images.top": image,
-        "observation.state": torch.from_numpy(np.asarray(record.states[step], dtype=np.float32)).unsqueeze(0),
+        **policy_input(record.frames[step], record.states[step], record.task),
         "observation.subtask_index": torch.tensor([[float(min(record.stages[step], 2))]]),
         "observation.goal_images": torch.from_numpy(goal_images).float().unsqueeze(0),
-        "task": [record.task],
     }
 
 

@@ -167,11 +167,16 @@ def make_training_policy(data: PolicyDatasets, cache: Path, policy_type: str = "
     return make_policy(mila_config(data, cache, policy_type, **overrides), ds_meta=meta)
 
 
-def observations(record: EpisodeRecord, steps: int):
-    """The env's observations of a recorded episode as lerobot-eval hands them to the policy."""
+def policy_input(frame: np.ndarray, state: np.ndarray, task: str) -> dict:
+    """One env observation (an HxWx3 uint8 frame, the agent_pos vector) as lerobot-eval hands it
+    to the policy: a batch of one, the image as floats in [0, 1], channels first."""
     import torch
 
+    return {"observation.images.top": torch.from_numpy(frame).permute(2, 0, 1).float().div(255.0).unsqueeze(0),
+            "observation.state": torch.from_numpy(np.asarray(state, dtype=np.float32)).unsqueeze(0), "task": [task]}
+
+
+def observations(record: EpisodeRecord, steps: int):
+    """The env's observations of a recorded episode as lerobot-eval hands them to the policy."""
     for i in range(min(steps, len(record.frames))):
-        image = torch.from_numpy(record.frames[i]).permute(2, 0, 1).float().div(255.0).unsqueeze(0)
-        state = torch.from_numpy(np.asarray(record.states[i], dtype=np.float32)).unsqueeze(0)
-        yield {"observation.images.top": image, "observation.state": state, "task": [record.task]}
+        yield policy_input(record.frames[i], record.states[i], record.task)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
-from policy_datasets import ONESHOT_REPO
+from policy_datasets import ONESHOT_REPO, observations, policy_input
 
 from lerobot_mila.envs import MilaPandaEnv
 from lerobot_mila.envs.disturbances import OcclusionPass
@@ -53,10 +53,8 @@ def run_under_a_pass(policy, seed: int, occlusion: OcclusionPass, steps: int):
         policy.reset()
         with torch.inference_mode():
             for _ in range(steps):
-                image = torch.from_numpy(obs["pixels"]["top"]).permute(2, 0, 1).float().div(255).unsqueeze(0)
-                batch = {"observation.images.top": image, "task": [env.task_description],
-                         "observation.state": torch.from_numpy(obs["agent_pos"]).unsqueeze(0)}
-                covered.append(policy.view_covered(image, env.task_description))
+                batch = policy_input(obs["pixels"]["top"], obs["agent_pos"], env.task_description)
+                covered.append(policy.view_covered(batch["observation.images.top"], env.task_description))
                 action = policy.select_action(batch)
                 planned.append(policy.executor.rows[0].skill >= 0)
                 positions.append(obs["agent_pos"][8:11].copy())
@@ -109,6 +107,6 @@ def test_clear_views_of_other_scenes_are_not_taken_as_covered(seeing_policy, pol
     """Frames rendered for other objects and layouts than the one-shot demo's, never covered."""
     task = policy_datasets.oneshot_records[0].task  # as if they were views of the one-shot task's scene
     for record in policy_datasets.train_records:
-        shares = [seeing_policy.view_covered(torch.from_numpy(f).permute(2, 0, 1).float().div(255).unsqueeze(0), task)
-                  for f in record.frames]
+        shares = [seeing_policy.view_covered(obs["observation.images.top"], task)
+                  for obs in observations(record, len(record.frames))]
         assert not any(shares), f"{record.object_name}: {sum(shares)} of {len(shares)} clear frames taken as covered"
