@@ -21,6 +21,14 @@ PUSHER_CLEARANCE = 0.04  # from the basket wall to the pinch point at the start 
 # finger meets it and the basket turns, which only a controller that watches the basket could
 # correct (the expert does; a DMP planned from one glance cannot).
 PUSH_CONE_DEG = 20.0
+# Where the arm, in its start pose, hides the table from the top camera: the bounding box of its
+# pixels in a 480 px render, cast onto the table (tests/envs/test_panda_env.py measures it again).
+# The object is kept out of it (with OBJECT_SHADOW_MARGIN), because one glance at the start plans
+# the reach: before this rule 3 of the 50 held-out evaluation seeds (1006, 1020, 1045) started
+# with the object 48-100% hidden under the hand, and 25 of the first 300 training seeds more than
+# 10%; the policies could only guess there. The basket and the marker are too big to hide.
+ARM_SHADOW = np.array([[0.25, -0.14], [0.38, 0.10]])
+OBJECT_SHADOW_MARGIN = 0.01
 MAX_TRIES = 10_000
 
 
@@ -38,6 +46,12 @@ class Layout:
 
 def _inside(point: np.ndarray, region: np.ndarray) -> bool:
     return bool(np.all(point >= region[0]) and np.all(point <= region[1]))
+
+
+def in_arm_shadow(xy: np.ndarray, half_width: float) -> bool:
+    """Whether an object of this half-width at `xy` would be partly hidden by the arm at its start."""
+    reach = half_width + OBJECT_SHADOW_MARGIN
+    return bool(np.all(xy + reach > ARM_SHADOW[0]) and np.all(xy - reach < ARM_SHADOW[1]))
 
 
 def sample_layout(rng: np.random.Generator, obj: ObjectSpec) -> Layout:
@@ -58,6 +72,8 @@ def sample_layout(rng: np.random.Generator, obj: ObjectSpec) -> Layout:
         if np.linalg.norm(obj_xy - marker) < MARKER_HALF + obj.half_width + 0.03:
             continue
         if np.linalg.norm(obj_xy - pusher) < 0.06:
+            continue
+        if in_arm_shadow(obj_xy, obj.half_width):
             continue
         return Layout(object_xy=obj_xy, basket_xy=basket, marker_xy=marker)
     raise RuntimeError("could not place object, basket and marker without overlap; the regions are too small")

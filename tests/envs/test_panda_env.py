@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import gymnasium as gym
+import mujoco
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
@@ -10,8 +11,9 @@ from gymnasium.utils.env_checker import check_env
 from lerobot_mila.data.rollout import run_expert_episode
 from lerobot_mila.envs import VARIANTS, WORKSPACE, MilaPandaEnv, MilaPandaEnvConfig, gym_id_for
 from lerobot_mila.envs.disturbances import OcclusionPass, Push, _coverage_height
-from lerobot_mila.envs.layout import PUSH_CONE_DEG, PUSH_DISTANCE, sample_layout
+from lerobot_mila.envs.layout import ARM_SHADOW, OBJECT_REGION, PUSH_CONE_DEG, PUSH_DISTANCE, sample_layout
 from lerobot_mila.envs.objects import ObjectSetError, load_object_set
+from lerobot_mila.envs.scene import OBJECT_PARK_Z, TOP_CAMERA_FOVY, TOP_CAMERA_POS
 
 SMALL = dict(image_height=64, image_width=64)
 
@@ -89,6 +91,68 @@ def test_the_basket_is_pushed_along_x_within_the_cone():
     assert angles.max() > 0.7 * PUSH_CONE_DEG  # the whole cone is used...
     towards = [sample_layout(rng, obj).push_direction[0] < 0 for _ in range(100)]
     assert 20 < sum(towards) < 80  # ...away from the robot and towards it
+
+
+def _top_segmentation(env, renderer) -> np.ndarray:
+    """The geom id of every pixel of the top camera (-1 for the background)."""
+    renderer.update_scene(env.data, camera=env.ids.top_camera)
+    return renderer.render()[..., 0].copy()
+
+
+def _segmenting_renderer(env, size: int):
+    renderer = mujoco.Renderer(env.model, height=size, width=size)
+    renderer.enable_segmentation_rendering()
+    return renderer
+
+
+def _robot_geoms(env) -> np.ndarray:
+    ids = env.ids
+    others = [ids.table_geom, ids.marker_geom, ids.basket_floor_geom, *ids.basket_wall_geoms, *ids.object_geoms.values(),
+              env.model.geom("occluder_forearm").id, env.model.geom("occluder_hand").id]
+    return np.setdiff1d(np.arange(env.model.ngeom), others)
+
+
+def test_arm_shadow_bounds_what_the_arm_hides_of_the_object_region():
+    env = MilaPandaEnv(task="clean", **SMALL)
+    env.reset(seed=0)
+    size = 480
+    renderer = _segmenting_renderer(env, size)
+    rows, cols = np.nonzero(np.isin(_top_segmentation(env, renderer), _robot_geoms(env)))
+    renderer.close()
+    env.close()
+    # Cast each robot pixel onto the table plane (image up is +x, image right is -y).
+    half_view = TOP_CAMERA_POS[2] * np.tan(np.deg2rad(TOP_CAMERA_FOVY / 2))  # on the table, in metres
+    x = TOP_CAMERA_POS[0] + (1 - (rows + 0.5) / size * 2) * half_view
+    y = TOP_CAMERA_POS[1] - ((cols + 0.5) / size * 2 - 1) * half_view
+    near = x >= OBJECT_REGION[0, 0] - 0.05
+    assert near.sum() > 1000  # the hand is there, seen from above
+    assert x[near].min() >= ARM_SHADOW[0, 0] - 0.005 and x[near].max() <= ARM_SHADOW[1, 0] + 0.005
+    assert y[near].min() >= ARM_SHADOW[0, 1] - 0.005 and y[near].max() <= ARM_SHADOW[1, 1] + 0.005
+    assert x[near].max() >= ARM_SHADOW[1, 0] - 0.01  # and the box is not needlessly large
+
+
+@pytest.mark.parametrize("object_set", ["train", "test"])
+def test_the_arm_hides_no_part_of_the_object_at_the_first_glance(object_set):
+    """The reach is planned from the first frame, so the arm must not hide the object there (the
+    basket may hide a sliver of it: a perspective view past its wall)."""
+    env = MilaPandaEnv(task="clean", object_set=object_set, **SMALL)
+    renderer = _segmenting_renderer(env, 128)
+    robot = _robot_geoms(env)
+    hidden = []
+    for seed in range(1000, 1060):
+        env.reset(seed=seed)
+        geom = env.ids.object_geoms[env.object.shape]
+        seen = int((_top_segmentation(env, renderer) == geom).sum())
+        alpha = env.model.geom_rgba[robot, 3].copy()
+        env.model.geom_rgba[robot, 3] = 0.0  # the arm transparent
+        unhidden = int((_top_segmentation(env, renderer) == geom).sum())
+        env.model.geom_rgba[robot, 3] = alpha
+        assert unhidden > 10
+        if seen < unhidden:
+            hidden.append((seed, env.object.name, seen / unhidden))
+    renderer.close()
+    env.close()
+    assert not hidden
 
 
 @pytest.mark.parametrize("variant", VARIANTS)
