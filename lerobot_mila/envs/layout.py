@@ -15,11 +15,16 @@ MARKER_REGION = np.array([[0.34, -0.27], [0.64, 0.27]])
 PUSH_DISTANCE = (0.11, 0.18)  # basket centre to marker centre
 PUSHER_REGION = np.array([[0.27, -0.33], [0.68, 0.33]])  # where the hand must stand to push
 PUSHER_CLEARANCE = 0.04  # from the basket wall to the pinch point at the start of a push
-# The basket is pushed along the world x axis, away from the robot or towards it, within this
-# many degrees. Why: the open fingers stand side by side along y, so a push along x meets the
-# basket's wall with a 10 cm wide face and the basket slides straight; along y a single 2 cm
-# finger meets it and the basket turns, which only a controller that watches the basket could
-# correct (the expert does; a DMP planned from one glance cannot).
+# The basket is pushed along the world x axis, away from the robot, within this many degrees.
+# Why along x: the open fingers stand side by side along y, so a push along x meets the basket's
+# wall with a 10 cm wide face and the basket slides straight; along y a single 2 cm finger meets
+# it and the basket turns, which only a controller that watches the basket could correct (the
+# expert does; a DMP planned from one glance cannot). Why away: to push towards the robot the
+# hand stands beyond the basket, and the arm then covers the marker, which lies between basket
+# and robot, at the very glance that plans the push. Measured with the expert's motion on the
+# 46 held-out seeds that the arm-shadow rule below left alone: at that glance 0-50% of the marker
+# was in view in all 16 pushes towards the robot, and all of it in all 30 away; every one of
+# MiLa's 4 failed pushes on clean was towards the robot (session 11).
 PUSH_CONE_DEG = 20.0
 # Where the arm, in its start pose, hides the table from the top camera: the bounding box of its
 # pixels in a 480 px render, cast onto the table (tests/envs/test_panda_env.py measures it again).
@@ -58,11 +63,16 @@ def sample_layout(rng: np.random.Generator, obj: ObjectSpec) -> Layout:
     """Rejection sampling with the episode's generator: the same seed gives the same layout."""
     for _ in range(MAX_TRIES):
         basket = rng.uniform(BASKET_REGION[0], BASKET_REGION[1])
-        angle = (np.pi if rng.random() < 0.5 else 0.0) + np.deg2rad(rng.uniform(-PUSH_CONE_DEG, PUSH_CONE_DEG))
+        # A push towards the robot is drawn and then refused, rather than never drawn, so that
+        # every other layout stays the one the same seed gave before the rule (session 11).
+        towards_robot = rng.random() < 0.5
+        angle = np.deg2rad(rng.uniform(-PUSH_CONE_DEG, PUSH_CONE_DEG))
         direction = np.array([np.cos(angle), np.sin(angle)])
         marker = basket + rng.uniform(*PUSH_DISTANCE) * direction
         pusher = basket - direction * (BASKET_OUTER_HALF * np.sqrt(2) + PUSHER_CLEARANCE)
         obj_xy = rng.uniform(OBJECT_REGION[0], OBJECT_REGION[1])
+        if towards_robot:
+            continue
         if not (_inside(marker, MARKER_REGION) and _inside(pusher, PUSHER_REGION)):
             continue
         # The object must not touch the basket, and there must be room for the open gripper.

@@ -8,12 +8,13 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
+from lerobot_mila.data.collection.segments import clean_skill_runs
 from lerobot_mila.data.rollout import run_expert_episode
 from lerobot_mila.envs import VARIANTS, WORKSPACE, MilaPandaEnv, MilaPandaEnvConfig, gym_id_for
 from lerobot_mila.envs.disturbances import OcclusionPass, Push, _coverage_height
 from lerobot_mila.envs.layout import ARM_SHADOW, OBJECT_REGION, PUSH_CONE_DEG, PUSH_DISTANCE, sample_layout
 from lerobot_mila.envs.objects import ObjectSetError, load_object_set
-from lerobot_mila.envs.scene import OBJECT_PARK_Z, TOP_CAMERA_FOVY, TOP_CAMERA_POS
+from lerobot_mila.envs.scene import TOP_CAMERA_FOVY, TOP_CAMERA_POS
 
 SMALL = dict(image_height=64, image_width=64)
 
@@ -84,13 +85,11 @@ def test_the_basket_is_pushed_along_x_within_the_cone():
         distance = np.linalg.norm(layout.marker_xy - layout.basket_xy)
         assert PUSH_DISTANCE[0] - 1e-9 <= distance <= PUSH_DISTANCE[1] + 1e-9
         u = layout.push_direction
-        angles.append(np.degrees(np.arctan2(abs(u[1]), abs(u[0]))))  # 0 along +-x, 90 along y
-        assert abs(u[0]) > 0
+        assert u[0] > 0  # away from the robot: pushed towards it, the marker would lie under the arm
+        angles.append(np.degrees(np.arctan2(abs(u[1]), u[0])))  # 0 along +x, 90 along y
     angles = np.array(angles)
     assert angles.max() <= PUSH_CONE_DEG + 1e-6
-    assert angles.max() > 0.7 * PUSH_CONE_DEG  # the whole cone is used...
-    towards = [sample_layout(rng, obj).push_direction[0] < 0 for _ in range(100)]
-    assert 20 < sum(towards) < 80  # ...away from the robot and towards it
+    assert angles.max() > 0.7 * PUSH_CONE_DEG  # the whole cone is used
 
 
 def _top_segmentation(env, renderer) -> np.ndarray:
@@ -110,6 +109,17 @@ def _robot_geoms(env) -> np.ndarray:
     others = [ids.table_geom, ids.marker_geom, ids.basket_floor_geom, *ids.basket_wall_geoms, *ids.object_geoms.values(),
               env.model.geom("occluder_forearm").id, env.model.geom("occluder_hand").id]
     return np.setdiff1d(np.arange(env.model.ngeom), others)
+
+
+def _visible_share(env, renderer, geoms, robot) -> float:
+    """Share of `geoms`' pixels in the top camera that the arm leaves in view."""
+    seen = int(np.isin(_top_segmentation(env, renderer), geoms).sum())
+    alpha = env.model.geom_rgba[robot, 3].copy()
+    env.model.geom_rgba[robot, 3] = 0.0  # the arm transparent
+    unhidden = int(np.isin(_top_segmentation(env, renderer), geoms).sum())
+    env.model.geom_rgba[robot, 3] = alpha
+    assert unhidden > 10
+    return seen / unhidden
 
 
 def test_arm_shadow_bounds_what_the_arm_hides_of_the_object_region():
@@ -141,18 +151,33 @@ def test_the_arm_hides_no_part_of_the_object_at_the_first_glance(object_set):
     hidden = []
     for seed in range(1000, 1060):
         env.reset(seed=seed)
-        geom = env.ids.object_geoms[env.object.shape]
-        seen = int((_top_segmentation(env, renderer) == geom).sum())
-        alpha = env.model.geom_rgba[robot, 3].copy()
-        env.model.geom_rgba[robot, 3] = 0.0  # the arm transparent
-        unhidden = int((_top_segmentation(env, renderer) == geom).sum())
-        env.model.geom_rgba[robot, 3] = alpha
-        assert unhidden > 10
-        if seen < unhidden:
-            hidden.append((seed, env.object.name, seen / unhidden))
+        share = _visible_share(env, renderer, [env.ids.object_geoms[env.object.shape]], robot)
+        if share < 1.0:
+            hidden.append((seed, env.object.name, share))
     renderer.close()
     env.close()
     assert not hidden
+
+
+def test_the_marker_is_in_view_when_the_push_is_planned():
+    """The push's glance comes with the hand at the basket's wall: pushing away from the robot,
+    the marker lies beyond the basket, where the arm does not reach over it."""
+    env = MilaPandaEnv(task="clean", object_set="test", **SMALL)
+    renderer = _segmenting_renderer(env, 128)
+    robot = _robot_geoms(env)
+    shares = []
+    for seed in (1002, 1007):  # pushed towards the robot before session 11, the marker 0% in view
+        record = run_expert_episode(env, seed=seed)
+        runs, why = clean_skill_runs(np.asarray(record.primitives))
+        assert runs, why
+        push_start = runs[-1][1]
+        env.reset(seed=seed)
+        for action in np.asarray(record.actions)[:push_start]:  # the same episode, stopped at the glance
+            env.step(action.astype(np.float32))
+        shares.append(_visible_share(env, renderer, [env.ids.marker_geom], robot))
+    renderer.close()
+    env.close()
+    assert min(shares) > 0.95, shares
 
 
 @pytest.mark.parametrize("variant", VARIANTS)
