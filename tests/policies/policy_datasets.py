@@ -123,8 +123,9 @@ TRAIN_REPO, SKILLS_REPO, ONESHOT_REPO = "local/mila_meta_train", "local/mila_ski
 
 def build_policy_datasets(root: Path) -> PolicyDatasets:
     """2 train objects x 2 demos, a skills set of 6 demos per skill, 1 one-shot demo (~40 s)."""
-    # Seeds whose expert episodes are clean (a pink cylinder slips out of the hand on seeds 0 and 10).
-    train = record_episodes("train", [("pink cylinder", 20), ("pink cylinder", 30), ("orange sphere", 2), ("orange sphere", 12)])
+    # Seeds whose expert episodes are clean (a pink cylinder slips out of the hand on seeds 0 and
+    # 10, and on the layouts of session 11 is grasped twice on 30 and 40).
+    train = record_episodes("train", [("pink cylinder", 20), ("pink cylinder", 50), ("orange sphere", 2), ("orange sphere", 12)])
     extra = record_episodes("train", [("orange sphere", 22), ("orange sphere", 32)])
     oneshot = record_episodes("test", [(load_object_set("test")[0].name, 3)])
     data = PolicyDatasets(root=root, train_records=train, oneshot_records=oneshot, extra_records=extra)

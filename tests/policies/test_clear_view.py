@@ -10,7 +10,7 @@ from policy_datasets import ONESHOT_REPO, observations, policy_input
 from lerobot_mila.envs import MilaPandaEnv
 from lerobot_mila.envs.disturbances import OcclusionPass
 from lerobot_mila.envs.objects import load_object_set
-from lerobot_mila.envs.scene import TOP_CAMERA_POS
+from lerobot_mila.envs.scene import SKIN_RGBA, TOP_CAMERA_POS
 from lerobot_mila.policies.clear_view import SceneColours
 
 IMAGE = 32
@@ -98,7 +98,9 @@ def test_without_a_one_shot_dataset_a_glance_never_waits(training_policy):
 
 
 def test_a_task_without_a_one_shot_demo_never_waits(seeing_policy, policy_datasets):
-    image = torch.zeros(1, 3, IMAGE, IMAGE)  # black: no colour of the scene
+    # The forearm's skin all over. Not black: decoding the one-shot video leaves a few near-black
+    # pixels (2e-5 of them, at the arm's dark parts), enough for black to count as seen.
+    image = torch.tensor(SKIN_RGBA[:3], dtype=torch.float32).view(1, 3, 1, 1).expand(1, 3, IMAGE, IMAGE).clone()
     assert seeing_policy.view_covered(image, policy_datasets.oneshot_records[0].task)
     assert not seeing_policy.view_covered(image, policy_datasets.train_records[0].task)
 

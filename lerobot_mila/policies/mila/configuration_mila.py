@@ -183,7 +183,11 @@ class MilaConfig(PluginTrainingPresets, PreTrainedConfig):
     when the arm is pulled further than this from it (a push on the arm), the DMP restarts from
     the measured position (policies/mila/planner.py says why)."""
     adaptation_steps: int | None = None
-    """Inner steps on a one-shot demo at evaluation (default: inner_steps)."""
+    """Inner steps on a one-shot demo at evaluation (default: inner_steps). More than
+    meta-training took diverge: on a checkpoint meta-trained with one step, the held-out adapted
+    reach goal's median error was 1.2 cm after 1 step, 13.9 cm after 2 and 34-35 cm after 3 to 10
+    (recipes.glance_errors' glances, 50 seeds, session 11); halving or doubling inner_lr at
+    evaluation alone gave 1.4 and 1.7 cm."""
     clear_view_wait_s: float = 4.0
     """A glance that is due waits, the arm holding still, while the camera's view is covered
     (policies/clear_view.py), for at most this long, and then glances anyway; 0 never waits. Why
