@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import numpy as np
 import torch
+from scipy.ndimage import binary_erosion
 
 
 class SceneColours:
@@ -54,5 +55,5 @@ class SceneColours:
         anything that covers the camera is a solid patch."""
         pixels = (image.detach().float().cpu().clamp(0, 1) * 255).round().to(torch.uint8).numpy()
         unseen = ~self.seen[self._bins(pixels)].reshape(pixels.shape[-2:])
-        solid = (unseen[1:-1, 1:-1] & unseen[:-2, 1:-1] & unseen[2:, 1:-1] & unseen[1:-1, :-2] & unseen[1:-1, 2:])
-        return float(solid.sum() / unseen.size)
+        # The default structuring element is the 4-neighbour cross; the border counts as seen.
+        return float(binary_erosion(unseen).sum() / unseen.size)
